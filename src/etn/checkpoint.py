@@ -1,0 +1,166 @@
+"""Checkpoints: learnable parameters, optimiser state and RNG state in one safetensors file.
+
+A checkpoint ``ckpt-0001000.safetensors`` holds
+
+* ``model/<name>``: the model's learnable parameters and persistent buffers
+  (not e2cnn's expanded filters, which are rebuilt from the parameters);
+* ``optim/<i>/<key>``: Adam's per-parameter state, in parameter order;
+* ``rng/torch``: torch's CPU generator state;
+
+and, in the header metadata, the step, the training config, the optimiser's
+hyper-parameters and the numpy generator state as JSON. Writes are atomic
+(temporary file, fsync, rename), so a killed run never leaves a partial file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+
+CKPT_PATTERN = re.compile(r"^ckpt-(\d{7})\.safetensors$")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file is missing, corrupt or does not match the model."""
+
+
+def checkpoint_name(step: int) -> str:
+    return f"ckpt-{step:07d}.safetensors"
+
+
+def list_checkpoints(run_dir: str | Path) -> list[tuple[int, Path]]:
+    """(step, path) of every checkpoint in ``run_dir``, by step."""
+    run_dir = Path(run_dir)
+    found = []
+    if run_dir.is_dir():
+        for p in run_dir.iterdir():
+            m = CKPT_PATTERN.match(p.name)
+            if m:
+                found.append((int(m.group(1)), p))
+    return sorted(found)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def learnable_state(model: torch.nn.Module) -> dict[str, torch.Tensor]:
+    """Parameters and persistent buffers, contiguous and detached, on the CPU.
+
+    Models may define ``learnable_state_dict()`` to leave out derived tensors
+    (e2cnn's expanded filters and bases).
+    """
+    state = model.learnable_state_dict() if hasattr(model, "learnable_state_dict") else model.state_dict()
+    return {k: v.detach().to("cpu").contiguous() for k, v in state.items()}
+
+
+def save_checkpoint(
+    path: str | Path,
+    model: torch.nn.Module,
+    optimizer: torch.optim.Optimizer | None,
+    step: int,
+    config: dict,
+    rng: np.random.Generator | None = None,
+    extra: dict | None = None,
+) -> Path:
+    path = Path(path)
+    tensors = {f"model/{k}": v for k, v in learnable_state(model).items()}
+    meta = {"step": str(step), "config": json.dumps(config), "format": "etn-checkpoint-1"}
+    if optimizer is not None:
+        opt = optimizer.state_dict()
+        meta["optim_groups"] = json.dumps(opt["param_groups"])
+        for i, st in opt["state"].items():
+            for key, value in st.items():
+                tensors[f"optim/{i}/{key}"] = torch.as_tensor(value).detach().to("cpu").contiguous()
+    tensors["rng/torch"] = torch.get_rng_state()
+    if rng is not None:
+        meta["rng_numpy"] = json.dumps(rng.bit_generator.state)
+    if extra:
+        meta["extra"] = json.dumps(extra)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        save_file(tensors, tmp, metadata=meta)
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def read_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], dict]:
+    """(tensors, metadata) of a checkpoint, or CheckpointError naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint not found: {path}")
+    try:
+        tensors = load_file(str(path))
+        from safetensors import safe_open
+
+        with safe_open(str(path), framework="pt") as f:
+            meta = f.metadata() or {}
+    except (SafetensorError, OSError, ValueError) as err:
+        raise CheckpointError(f"{path} is not a readable checkpoint: {err}") from err
+    if meta.get("format") != "etn-checkpoint-1":
+        raise CheckpointError(f"{path} is not an etn checkpoint (format={meta.get('format')!r})")
+    return tensors, meta
+
+
+def load_checkpoint(
+    path: str | Path,
+    model: torch.nn.Module,
+    optimizer: torch.optim.Optimizer | None = None,
+    rng: np.random.Generator | None = None,
+) -> dict:
+    """Restore ``model`` (and optionally ``optimizer``, RNGs) from ``path``; returns metadata."""
+    tensors, meta = read_checkpoint(path)
+    state = {k[len("model/"):]: v for k, v in tensors.items() if k.startswith("model/")}
+    try:
+        if hasattr(model, "load_learnable_state_dict"):
+            model.load_learnable_state_dict(state)
+        else:
+            model.load_state_dict(state)
+    except RuntimeError as err:
+        raise CheckpointError(f"{path} does not match the model: {str(err).splitlines()[0]}") from err
+    if optimizer is not None and "optim_groups" in meta:
+        groups = json.loads(meta["optim_groups"])
+        per_param: dict[int, dict] = {}
+        for key, value in tensors.items():
+            if key.startswith("optim/"):
+                _, i, name = key.split("/", 2)
+                per_param.setdefault(int(i), {})[name] = value
+        optimizer.load_state_dict({"state": per_param, "param_groups": groups})
+    if "rng/torch" in tensors:
+        torch.set_rng_state(tensors["rng/torch"])
+    if rng is not None and "rng_numpy" in meta:
+        rng.bit_generator.state = json.loads(meta["rng_numpy"])
+    meta = dict(meta)
+    meta["step"] = int(meta["step"])
+    meta["config"] = json.loads(meta["config"])
+    return meta

@@ -1,0 +1,133 @@
+"""The ``etn`` command line: tasks, demos, show, train, evaluate, plot, bench.
+
+Every subcommand ends by printing one line of ``key=value`` pairs (for scripts).
+Heavy imports happen inside the commands so ``etn --help`` is instant.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+app = typer.Typer(
+    help="Equivariant Transporter Networks: learn pick-and-place from a few demonstrations.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+bench_app = typer.Typer(help="Benchmarks (not tests): simulator, models, learning.", no_args_is_help=True)
+app.add_typer(bench_app, name="bench")
+
+
+def summary_line(**fields) -> str:
+    """One line of ``key=value`` pairs; floats get 4 significant digits."""
+    parts = []
+    for key, value in fields.items():
+        if isinstance(value, float):
+            value = f"{value:.4g}"
+        parts.append(f"{key}={value}")
+    return " ".join(parts)
+
+
+def _emit(**fields) -> None:
+    typer.echo(summary_line(**fields))
+
+
+def _fail(message: str) -> None:
+    typer.secho(f"error: {message}", err=True, fg="red")
+    raise typer.Exit(code=2)
+
+
+@app.command()
+def tasks() -> None:
+    """List the benchmark tasks with their step limits and end effectors."""
+    from etn.tasks.registry import make_task, task_names
+
+    names = task_names()
+    for name in names:
+        task = make_task(name)
+        typer.echo(f"{name:28s} max_steps={task.max_steps:<3d} effector={task.effector}")
+    _emit(command="tasks", n_tasks=len(names))
+
+
+@app.command()
+def demos(
+    task: str = typer.Argument(..., help="task name, see `etn tasks`"),
+    split: str = typer.Option("train", help="train (even seeds) or test (odd seeds)"),
+    episodes: int = typer.Option(10, min=1, help="number of successful episodes to store"),
+    out: Path = typer.Option(..., help="dataset folder (created; re-running resumes)"),
+    workers: int = typer.Option(1, min=1, help="worker processes"),
+) -> None:
+    """Generate oracle demonstrations and store one lossless file per episode."""
+    from etn.data.demos import generate
+
+    if split not in ("train", "test"):
+        _fail(f"--split must be 'train' or 'test', got {split!r}")
+    try:
+        result = generate(task, split, episodes, out, workers=workers)
+    except ValueError as err:
+        _fail(str(err))
+    _emit(command="demos", task=task, split=split, **result)
+
+
+@app.command()
+def show(
+    path: Path = typer.Argument(..., help="dataset folder"),
+    episode: int = typer.Option(0, help="episode index in the folder"),
+    out: Path = typer.Option(Path("episode.png"), help="PNG to write"),
+) -> None:
+    """Draw an episode's observations with the pick and place poses on them."""
+    from etn.data.show import show_episode
+
+    try:
+        result = show_episode(path, episode, out)
+    except (ValueError, IndexError, FileNotFoundError) as err:
+        _fail(str(err))
+    _emit(command="show", out=str(out), **(result or {}))
+
+
+@bench_app.command("sim")
+def bench_sim(
+    task: str = typer.Option("block-insertion", help="task name"),
+    episodes: int = typer.Option(20, min=1, help="oracle episodes on test seeds"),
+) -> None:
+    """Oracle episodes per second, seconds per episode and the oracle's mean reward."""
+    from etn.bench.sim import print_result, run
+
+    try:
+        result = run(task, episodes)
+    except ValueError as err:
+        _fail(str(err))
+    print_result(result)
+    _emit(command="bench-sim", **{k: v for k, v in result.items() if not isinstance(v, (list, dict))})
+
+
+@bench_app.command("model")
+def bench_model(
+    sizes: str = typer.Option("lite,default", help="comma-separated model sizes"),
+    agents: Optional[str] = typer.Option(None, help="comma-separated agents (default: all)"),
+    batches: str = typer.Option("1,8", help="comma-separated batch sizes for the training step"),
+    repeats: int = typer.Option(3, min=1, help="timed repeats (median) after a warm-up"),
+    device: str = typer.Option("auto", help="auto, cpu or cuda"),
+) -> None:
+    """Parameters, step time, act time and memory of every agent, side by side."""
+    from etn.bench import model as bench
+
+    rows = bench.main(
+        sizes=tuple(sizes.split(",")),
+        agents=tuple(agents.split(",")) if agents else None,
+        batches=tuple(int(b) for b in batches.split(",")),
+        repeats=repeats,
+        device=device,
+    )
+    _emit(command="bench-model", rows=len(rows))
+
+
+def main() -> None:  # pragma: no cover - console entry point
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,113 @@
+"""Random SE(2) augmentation applied consistently to an observation and its actions.
+
+As in Transporter Net: the heightmap is rotated about a random pivot and shifted,
+and the pick and place poses are carried along, so the sample stays a valid
+demonstration. Transforms that would push the pick or place pixel out of the
+image are rejected and re-drawn.
+
+Frames: images are (C, H, W) with rows along world y and columns along world x
+(see ``etn.geometry``). A rotation by ``phi`` counter-clockwise *as displayed*
+(``torch.rot90`` sense) is a world rotation by ``-phi``; world yaws therefore
+change by ``-phi``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+
+@dataclass(frozen=True)
+class SE2Transform:
+    """Pixel transform p' = R(phi) (p - pivot) + pivot + shift, p = (row, col) of cell centres.
+
+    ``phi`` is the image-frame angle (CCW as displayed). ``world_yaw`` is the
+    matching change of every world yaw.
+    """
+
+    phi: float
+    pivot: tuple[float, float]
+    shift: tuple[float, float]
+
+    @property
+    def world_yaw(self) -> float:
+        return -self.phi
+
+    def _matrix(self) -> np.ndarray:
+        # In (row, col) coordinates with rows pointing down, a CCW-as-displayed
+        # rotation by phi maps (row, col) -> (r cos + ... ). Derive from the
+        # (x=col, y=-row) frame where displayed CCW is the usual rotation.
+        c, s = math.cos(self.phi), math.sin(self.phi)
+        # (x, y) = (col, -row); rotate; back to (row, col).
+        return np.array([[c, -s], [s, c]])  # acts on (x, y)
+
+    def apply_to_pixel(self, uv) -> tuple[float, float]:
+        """Transform a (row, col) pixel position (cell indices, centre at +0.5)."""
+        r = float(uv[0]) + 0.5 - self.pivot[0]
+        c = float(uv[1]) + 0.5 - self.pivot[1]
+        x, y = c, -r
+        m = self._matrix()
+        x2, y2 = m @ np.array([x, y])
+        r2, c2 = -y2 + self.pivot[0] + self.shift[0], x2 + self.pivot[1] + self.shift[1]
+        return r2 - 0.5, c2 - 0.5
+
+    def warp(self, image: torch.Tensor, mode: str = "nearest") -> torch.Tensor:
+        """Warp a (C, H, W) or (B, C, H, W) image; cells from outside become 0."""
+        squeeze = image.dim() == 3
+        x = image.unsqueeze(0) if squeeze else image
+        _, _, h, w = x.shape
+        # Output cell (r', c') samples input at the inverse transform.
+        rows = torch.arange(h, dtype=torch.float64) + 0.5
+        cols = torch.arange(w, dtype=torch.float64) + 0.5
+        rr, cc = torch.meshgrid(rows, cols, indexing="ij")
+        r = rr - self.pivot[0] - self.shift[0]
+        c = cc - self.pivot[1] - self.shift[1]
+        xx, yy = c, -r
+        cs, sn = math.cos(self.phi), math.sin(self.phi)
+        # inverse rotation
+        xi = cs * xx + sn * yy
+        yi = -sn * xx + cs * yy
+        src_r = -yi + self.pivot[0]
+        src_c = xi + self.pivot[1]
+        # grid_sample wants (x=col, y=row) in [-1, 1] with align_corners=False.
+        grid = torch.stack((src_c / w * 2 - 1, src_r / h * 2 - 1), dim=-1).to(x.dtype)
+        grid = grid.unsqueeze(0).expand(x.shape[0], h, w, 2)
+        out = F.grid_sample(x, grid, mode=mode, padding_mode="zeros", align_corners=False)
+        return out[0] if squeeze else out
+
+
+def random_transform(
+    shape: tuple[int, int],
+    pixels: list[tuple[float, float]],
+    rng: np.random.Generator,
+    max_shift: float | None = None,
+    tries: int = 100,
+) -> SE2Transform:
+    """Draw a random rotation (uniform in [0, 2 pi)) and shift that keeps ``pixels`` inside.
+
+    The pivot is the first pixel (the pick), so the picked object stays in
+    view. Falls back to the identity if no draw keeps every pixel inside.
+    """
+    h, w = shape
+    max_shift = max_shift if max_shift is not None else 0.25 * min(h, w)
+    pivot = (float(pixels[0][0]) + 0.5, float(pixels[0][1]) + 0.5)
+    margin = 1.0
+    for _ in range(tries):
+        t = SE2Transform(
+            phi=float(rng.uniform(0.0, 2.0 * math.pi)),
+            pivot=pivot,
+            shift=(float(rng.uniform(-max_shift, max_shift)), float(rng.uniform(-max_shift, max_shift))),
+        )
+        ok = True
+        for p in pixels:
+            r, c = t.apply_to_pixel(p)
+            if not (margin <= r < h - 1 - margin and margin <= c < w - 1 - margin):
+                ok = False
+                break
+        if ok:
+            return t
+    return SE2Transform(phi=0.0, pivot=pivot, shift=(0.0, 0.0))

@@ -1,0 +1,93 @@
+"""Training samples from stored demonstrations, with SE(2) augmentation and batching.
+
+Every step of every used episode is one sample: the observation before the
+action and the action's pick and place poses. Observations are kept in memory
+as uint8 colour and float32 heights (about 0.4 MB per sample), so sampling never
+touches the disk.
+
+A batch is a dict of tensors:
+
+* ``color`` uint8 (B, H, W, 3) and ``depth`` float32 (B, H, W): the heightmaps;
+* ``pick_uv`` / ``place_uv`` int64 (B, 2): (row, col) cells of the pick and place;
+* ``pick_theta`` / ``place_theta`` float32 (B,): world yaws in radians.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from etn import geometry
+from etn.data.augment import random_transform
+from etn.data.episodes import EpisodeDir
+
+
+class DemoDataset:
+    """The first ``n_episodes`` episodes of a demonstration folder as training samples."""
+
+    def __init__(self, path: str | Path, n_episodes: int | None = None, augment: bool = True):
+        episodes = EpisodeDir(path)
+        if len(episodes) == 0:
+            raise ValueError(f"no episodes in {path}")
+        n = len(episodes) if n_episodes is None else int(n_episodes)
+        if n < 1:
+            raise ValueError(f"number of demonstrations must be at least 1, got {n}")
+        if n > len(episodes):
+            raise ValueError(f"{path} holds {len(episodes)} episodes, but {n} were requested")
+        colors, depths, picks, places = [], [], [], []
+        self.metadata = None
+        for i in range(n):
+            ep = episodes[i]
+            self.metadata = self.metadata or ep.metadata
+            steps = len(ep.pick)
+            colors.append(ep.color[:steps])
+            depths.append(ep.depth[:steps])
+            picks.append(ep.pick)
+            places.append(ep.place)
+        self.n_episodes = n
+        self.color = torch.from_numpy(np.concatenate(colors))  # (N, H, W, 3) uint8
+        self.depth = torch.from_numpy(np.concatenate(depths).astype(np.float32))  # (N, H, W)
+        self.pick = np.concatenate(picks).astype(np.float64)  # (N, 3) world x, y, theta
+        self.place = np.concatenate(places).astype(np.float64)
+        self.augment = augment
+        self.bounds = np.asarray(self.metadata.get("bounds", geometry.BOUNDS), dtype=np.float64)
+        self.pixel_size = float(self.metadata.get("pixel_size", geometry.PIXEL_SIZE))
+
+    def __len__(self) -> int:
+        return len(self.pick)
+
+    def _pixel(self, xy) -> tuple[int, int]:
+        return geometry.world_to_pixel(xy, self.bounds, self.pixel_size)
+
+    def sample(self, index: int, rng: np.random.Generator) -> dict:
+        """Sample ``index``, augmented with a fresh random SE(2) transform if enabled."""
+        color, depth = self.color[index], self.depth[index]
+        pick_uv, place_uv = self._pixel(self.pick[index][:2]), self._pixel(self.place[index][:2])
+        pick_theta, place_theta = float(self.pick[index][2]), float(self.place[index][2])
+        if self.augment:
+            h, w = depth.shape
+            t = random_transform((h, w), [pick_uv, place_uv], rng)
+            image = torch.cat([color.permute(2, 0, 1).float(), depth[None]], dim=0)
+            image = t.warp(image)
+            color = image[:3].round().clamp(0, 255).to(torch.uint8).permute(1, 2, 0)
+            depth = image[3]
+            pick_uv = tuple(int(round(c)) for c in t.apply_to_pixel(pick_uv))
+            place_uv = tuple(int(round(c)) for c in t.apply_to_pixel(place_uv))
+            pick_theta = geometry.wrap_angle(pick_theta + t.world_yaw)
+            place_theta = geometry.wrap_angle(place_theta + t.world_yaw)
+        return {
+            "color": color,
+            "depth": depth,
+            "pick_uv": torch.tensor(pick_uv, dtype=torch.long),
+            "place_uv": torch.tensor(place_uv, dtype=torch.long),
+            "pick_theta": torch.tensor(pick_theta, dtype=torch.float32),
+            "place_theta": torch.tensor(place_theta, dtype=torch.float32),
+        }
+
+    def batch(self, batch_size: int, rng: np.random.Generator) -> dict:
+        """A batch of ``batch_size`` samples drawn uniformly with replacement."""
+        indices = rng.integers(0, len(self), size=batch_size)
+        samples = [self.sample(int(i), rng) for i in indices]
+        return {key: torch.stack([s[key] for s in samples]) for key in samples[0]}

@@ -1,0 +1,481 @@
+"""The on-disk format of demonstrations: one lossless ``.npz`` file per episode.
+
+Dataset folder
+--------------
+A dataset is a folder of episode files for ONE task and ONE split::
+
+    demos/block-insertion-train/
+        000000-seed0.npz
+        000001-seed2.npz
+        000002-seed6.npz      # seed 4 was tried and failed (reward <= 0.99), so it is missing
+        ledger.json           # written by the generator: task, split, next seed, failed seeds
+
+Episode files are named ``{index:06d}-seed{seed}.npz``. Episode ``i`` of the
+folder is the i-th file in that order (sorted by index). The generator writes
+indices 0, 1, 2, ... in seed order, so the names sort like the seeds.
+
+Names starting with ``.`` are ignored: writers create ``.<name>.<pid>.tmp``
+next to the final file and ``os.replace`` it into place, so a killed writer
+leaves at most a hidden temp file (never a partial episode), which
+:func:`clean_temp_files` removes. Any other file in the folder (a ``.txt``, a
+stray ``.npz``, a sub-folder) is a :class:`DatasetError` naming it.
+
+Episode file (``np.savez_compressed``, loaded with ``allow_pickle=False``)
+-------------------------------------------------------------------------
+=========  =======================  ==============================================
+key        dtype, shape             meaning
+=========  =======================  ==============================================
+color      uint8 (T+1, 320, 160, 3) colour heightmaps: the observation before each
+                                    action, then the final observation
+depth      float32 (T+1, 320, 160)  heights above the table in metres (same steps)
+pick       float64 (T, 3)           world (x, y, theta) of each pick
+place      float64 (T, 3)           world (x, y, theta) of each place
+rewards    float32 (T,)             reward returned by each step
+seed       int64 ()                 the seed passed to ``reset``
+meta       str ()                   JSON object, see below
+=========  =======================  ==============================================
+
+``meta`` holds: ``format_version`` (``FORMAT_VERSION``), ``task``, ``split``,
+``seed``, ``bounds`` (3x2 list, metres), ``pixel_size`` (metres),
+``renderer``, ``etn_version``, ``total_reward`` (sum of ``rewards``),
+``n_steps`` (T), and any extra keys a writer adds (``Episode.extra``).
+
+Observation ``t`` in an :class:`Episode` (``ep.obs(t)``) is the same dict the
+environment returns: ``{"color", "depth", "pixel_size", "bounds"}``; action
+``t`` (``ep.action(t)``) is ``{"pick": (x, y, theta), "place": (x, y, theta)}``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import re
+import zipfile
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from etn.geometry import BOUNDS, HEIGHTMAP_SHAPE, PIXEL_SIZE
+
+__all__ = [
+    "FORMAT_VERSION",
+    "DatasetError",
+    "Episode",
+    "EpisodeDir",
+    "save_episode",
+    "load_episode",
+    "episode_filename",
+    "parse_filename",
+    "clean_temp_files",
+    "etn_version",
+]
+
+#: Bumped whenever the file layout changes incompatibly.
+FORMAT_VERSION = 1
+#: Arrays every episode file holds (and nothing else).
+KEYS = frozenset({"color", "depth", "pick", "place", "rewards", "seed", "meta"})
+#: Keys ``meta`` must hold.
+META_KEYS = ("format_version", "task", "split", "seed", "bounds", "pixel_size", "renderer",
+             "etn_version", "total_reward", "n_steps")
+
+_NAME_RE = re.compile(r"^(\d{6,})-seed(\d+)\.npz$")
+#: Files in a dataset folder that are not episodes but belong there.
+LEDGER_NAME = "ledger.json"
+_KNOWN_NAMES = frozenset({LEDGER_NAME})
+
+
+class DatasetError(ValueError):
+    """A dataset folder or episode file is unreadable, foreign or inconsistent.
+
+    ``path`` is the offending file (or folder); the message names it too.
+    """
+
+    def __init__(self, path: os.PathLike | str, problem: str):
+        self.path = Path(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
+
+
+def etn_version() -> str:
+    """The installed etn version (``etn.__version__``, else package metadata, else 'unknown')."""
+    try:
+        import etn
+
+        version = getattr(etn, "__version__", None)
+        if version:
+            return str(version)
+    except Exception:  # pragma: no cover - etn always importable here
+        pass
+    try:
+        from importlib.metadata import version as _version
+
+        return _version("etn")
+    except Exception:
+        return "unknown"
+
+
+def episode_filename(index: int, seed: int) -> str:
+    """``000012-seed24.npz`` for episode index 12 of seed 24."""
+    if index < 0 or seed < 0:
+        raise ValueError(f"index and seed must be >= 0, got {index}, {seed}")
+    return f"{int(index):06d}-seed{int(seed)}.npz"
+
+
+def parse_filename(name: str) -> tuple[int, int] | None:
+    """``(index, seed)`` of an episode file name, or ``None`` if it is not one."""
+    m = _NAME_RE.match(name)
+    if m is None:
+        return None
+    return int(m.group(1)), int(m.group(2))
+
+
+def _is_temp(name: str) -> bool:
+    return name.startswith(".") and name.endswith(".tmp")
+
+
+def clean_temp_files(folder: os.PathLike | str) -> list[Path]:
+    """Delete temp files left by killed writers in ``folder``; returns what was removed.
+
+    Only call this while no writer is active in the folder (the generator holds
+    a lock while it writes).
+    """
+    removed = []
+    folder = Path(folder)
+    if not folder.is_dir():
+        return removed
+    for entry in folder.iterdir():
+        if _is_temp(entry.name) and entry.is_file():
+            try:
+                entry.unlink()
+                removed.append(entry)
+            except FileNotFoundError:
+                pass
+    return removed
+
+
+# --------------------------------------------------------------------------- episode
+@dataclasses.dataclass
+class Episode:
+    """One demonstration: T actions and the T+1 observations around them.
+
+    ``color[t]``/``depth[t]`` is the observation the action ``pick[t]``,
+    ``place[t]`` was chosen from; ``rewards[t]`` is what that step returned;
+    index T is the final observation.
+    """
+
+    color: np.ndarray  # uint8 (T+1, H, W, 3)
+    depth: np.ndarray  # float32 (T+1, H, W)
+    pick: np.ndarray  # float64 (T, 3)
+    place: np.ndarray  # float64 (T, 3)
+    rewards: np.ndarray  # float32 (T,)
+    seed: int
+    task: str
+    split: str
+    bounds: np.ndarray = dataclasses.field(default_factory=lambda: BOUNDS.copy())
+    pixel_size: float = PIXEL_SIZE
+    renderer: str = "unknown"
+    etn_version: str = dataclasses.field(default_factory=etn_version)
+    format_version: int = FORMAT_VERSION
+    extra: dict = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.color = np.asarray(self.color)
+        self.depth = np.asarray(self.depth)
+        self.pick = np.asarray(self.pick, dtype=np.float64).reshape(-1, 3)
+        self.place = np.asarray(self.place, dtype=np.float64).reshape(-1, 3)
+        self.rewards = np.asarray(self.rewards, dtype=np.float32).reshape(-1)
+        self.bounds = np.asarray(self.bounds, dtype=np.float64)
+        self.seed = int(self.seed)
+        self.pixel_size = float(self.pixel_size)
+
+    # -- derived
+    @property
+    def n_steps(self) -> int:
+        """Number of actions T."""
+        return int(self.pick.shape[0])
+
+    def __len__(self) -> int:
+        return self.n_steps
+
+    @property
+    def total_reward(self) -> float:
+        return float(np.sum(self.rewards, dtype=np.float64))
+
+    def obs(self, t: int) -> dict:
+        """Observation ``t`` (0..T) as the environment returns it."""
+        return {"color": self.color[t], "depth": self.depth[t],
+                "pixel_size": self.pixel_size, "bounds": self.bounds}
+
+    def action(self, t: int) -> dict:
+        """Action ``t`` (0..T-1) as ``{"pick": (x, y, theta), "place": (x, y, theta)}``."""
+        return {"pick": tuple(float(a) for a in self.pick[t]),
+                "place": tuple(float(a) for a in self.place[t])}
+
+    def meta(self) -> dict:
+        """The JSON metadata stored with the episode."""
+        meta = dict(self.extra)
+        meta.update(
+            format_version=int(self.format_version), task=str(self.task), split=str(self.split),
+            seed=self.seed, bounds=self.bounds.tolist(), pixel_size=self.pixel_size,
+            renderer=str(self.renderer), etn_version=str(self.etn_version),
+            total_reward=self.total_reward, n_steps=self.n_steps,
+        )
+        return meta
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` if shapes or dtypes are inconsistent."""
+        t = self.n_steps
+        problems = []
+        if self.color.dtype != np.uint8 or self.color.ndim != 4 or self.color.shape[-1] != 3:
+            problems.append(f"color must be uint8 (T+1, H, W, 3), got {self.color.dtype} {self.color.shape}")
+        if self.depth.dtype != np.float32 or self.depth.ndim != 3:
+            problems.append(f"depth must be float32 (T+1, H, W), got {self.depth.dtype} {self.depth.shape}")
+        if not problems:
+            if self.color.shape[0] != t + 1 or self.depth.shape[0] != t + 1:
+                problems.append(f"{t} actions need {t + 1} observations, got color {self.color.shape[0]}, "
+                                f"depth {self.depth.shape[0]}")
+            if self.color.shape[1:3] != self.depth.shape[1:3]:
+                problems.append(f"color {self.color.shape[1:3]} and depth {self.depth.shape[1:3]} differ in size")
+        if self.place.shape != self.pick.shape:
+            problems.append(f"pick {self.pick.shape} and place {self.place.shape} differ")
+        if self.rewards.shape != (t,):
+            problems.append(f"rewards must have shape ({t},), got {self.rewards.shape}")
+        if self.bounds.shape != (3, 2):
+            problems.append(f"bounds must have shape (3, 2), got {self.bounds.shape}")
+        if self.seed < 0:
+            problems.append(f"seed must be >= 0, got {self.seed}")
+        if problems:
+            raise ValueError("invalid episode: " + "; ".join(problems))
+
+
+# --------------------------------------------------------------------------- files
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # pragma: no cover - e.g. platforms without directory fds
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def save_episode(path: os.PathLike | str, ep: Episode) -> Path:
+    """Write ``ep`` to ``path`` atomically (temp file in the same folder, fsync, ``os.replace``).
+
+    Either the complete file appears at ``path`` or nothing does (a killed
+    writer leaves only a hidden ``.<name>.<pid>.tmp``).
+    """
+    ep.validate()
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise ValueError(f"episode files end in .npz, got {path}")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    arrays = {
+        "color": np.ascontiguousarray(ep.color, dtype=np.uint8),
+        "depth": np.ascontiguousarray(ep.depth, dtype=np.float32),
+        "pick": np.asarray(ep.pick, dtype=np.float64),
+        "place": np.asarray(ep.place, dtype=np.float64),
+        "rewards": np.asarray(ep.rewards, dtype=np.float32),
+        "seed": np.asarray(ep.seed, dtype=np.int64),
+        "meta": np.asarray(json.dumps(ep.meta(), sort_keys=True)),
+    }
+    try:
+        with open(tmp, "wb") as f:  # a file object: numpy adds no suffix
+            np.savez_compressed(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except FileNotFoundError:
+            pass
+        raise
+    _fsync_dir(path.parent)
+    return path
+
+
+def _open_npz(path: Path):
+    try:
+        return np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as err:
+        size = path.stat().st_size if path.exists() else 0
+        raise DatasetError(path, f"not a readable episode file ({size} bytes; corrupt or truncated?): "
+                                 f"{type(err).__name__}: {err}") from err
+
+
+def _read_meta(path: Path, npz) -> dict:
+    keys = set(npz.files)
+    if keys != KEYS:
+        missing, unexpected = sorted(KEYS - keys), sorted(keys - KEYS)
+        raise DatasetError(path, f"not an etn episode file: missing arrays {missing}, unexpected {unexpected}")
+    try:
+        meta = json.loads(str(npz["meta"][()]))
+    except Exception as err:
+        raise DatasetError(path, f"unreadable metadata: {type(err).__name__}: {err}") from err
+    if not isinstance(meta, dict):
+        raise DatasetError(path, "metadata is not a JSON object")
+    missing = [k for k in META_KEYS if k not in meta]
+    if missing:
+        raise DatasetError(path, f"metadata lacks {missing}")
+    if meta["format_version"] != FORMAT_VERSION:
+        raise DatasetError(path, f"format version {meta['format_version']}, this etn reads {FORMAT_VERSION}")
+    return meta
+
+
+def read_meta(path: os.PathLike | str) -> dict:
+    """The metadata of one episode file without loading its images."""
+    path = Path(path)
+    npz = _open_npz(path)
+    try:
+        return _read_meta(path, npz)
+    except DatasetError:
+        raise
+    except Exception as err:
+        raise DatasetError(path, f"corrupt episode file: {type(err).__name__}: {err}") from err
+    finally:
+        npz.close()
+
+
+def load_episode(path: os.PathLike | str) -> Episode:
+    """Read one episode file; any problem is a :class:`DatasetError` naming the file."""
+    path = Path(path)
+    npz = _open_npz(path)
+    try:
+        meta = _read_meta(path, npz)
+        arrays = {k: npz[k] for k in ("color", "depth", "pick", "place", "rewards", "seed")}
+    except DatasetError:
+        raise
+    except Exception as err:  # CRC errors, truncated members, zlib errors ...
+        raise DatasetError(path, f"corrupt episode file: {type(err).__name__}: {err}") from err
+    finally:
+        npz.close()
+    extra = {k: v for k, v in meta.items() if k not in META_KEYS}
+    try:
+        ep = Episode(
+            color=arrays["color"], depth=arrays["depth"], pick=arrays["pick"], place=arrays["place"],
+            rewards=arrays["rewards"], seed=int(arrays["seed"]), task=meta["task"], split=meta["split"],
+            bounds=np.asarray(meta["bounds"], dtype=np.float64), pixel_size=meta["pixel_size"],
+            renderer=meta["renderer"], etn_version=meta["etn_version"],
+            format_version=meta["format_version"], extra=extra,
+        )
+        ep.validate()
+    except (ValueError, TypeError) as err:
+        raise DatasetError(path, str(err)) from err
+    if ep.seed != int(meta["seed"]) or ep.n_steps != int(meta["n_steps"]):
+        raise DatasetError(path, f"arrays (seed {ep.seed}, {ep.n_steps} steps) disagree with metadata "
+                                 f"(seed {meta['seed']}, {meta['n_steps']} steps)")
+    return ep
+
+
+# --------------------------------------------------------------------------- folder
+class EpisodeDir:
+    """The episodes of one dataset folder, in index order.
+
+    ``EpisodeDir(path)`` lists and checks the folder: every non-hidden entry
+    must be an episode file (or the generator's ``ledger.json``), indices and
+    seeds must be unique, and every file's metadata must be readable and name
+    the same task and split (``task``/``split`` arguments, if given, must
+    match too). Images are read only by ``ds[i]``.
+
+    Args:
+        path: the folder; it must exist unless ``missing_ok`` (then it is empty).
+        task, split: expected task and split, or ``None`` to accept the folder's.
+        check: read every file's metadata now (default); ``False`` only lists names.
+    """
+
+    def __init__(self, path: os.PathLike | str, task: str | None = None, split: str | None = None,
+                 check: bool = True, missing_ok: bool = False):
+        self.path = Path(path)
+        self._entries: list[tuple[int, int, Path]] = []  # (index, seed, path), sorted by index
+        self.task = task
+        self.split = split
+        if not self.path.exists():
+            if missing_ok:
+                return
+            raise FileNotFoundError(f"no dataset folder {self.path}")
+        if not self.path.is_dir():
+            raise DatasetError(self.path, "not a folder")
+        self._scan()
+        if check:
+            self.check(task, split)
+
+    def _scan(self) -> None:
+        entries, by_seed, by_index = [], {}, {}
+        for entry in sorted(self.path.iterdir(), key=lambda p: p.name):
+            name = entry.name
+            if name.startswith(".") or name in _KNOWN_NAMES:
+                continue  # temp files of writers, the lock, the ledger
+            parsed = parse_filename(name)
+            if parsed is None or not entry.is_file():
+                what = "folder" if entry.is_dir() else "file"
+                raise DatasetError(entry, f"foreign {what} in dataset folder {self.path} (episode files are "
+                                          f"named like 000000-seed0.npz; move it out of the folder)")
+            index, seed = parsed
+            if seed in by_seed:
+                raise DatasetError(entry, f"duplicate seed {seed}: also in {by_seed[seed].name}")
+            if index in by_index:
+                raise DatasetError(entry, f"duplicate index {index}: also {by_index[index].name}")
+            by_seed[seed], by_index[index] = entry, entry
+            entries.append((index, seed, entry))
+        entries.sort()
+        self._entries = entries
+
+    def check(self, task: str | None = None, split: str | None = None) -> None:
+        """Read every file's metadata; raise :class:`DatasetError` on the first problem."""
+        for _index, seed, path in self._entries:
+            meta = read_meta(path)
+            if int(meta["seed"]) != seed:
+                raise DatasetError(path, f"file name says seed {seed}, metadata says {meta['seed']}")
+            for key, expected in (("task", task or self.task), ("split", split or self.split)):
+                if expected is None:
+                    setattr(self, key, meta[key])
+                elif meta[key] != expected:
+                    first = self._entries[0][2].name
+                    raise DatasetError(path, f"{key} is {meta[key]!r}, but this dataset is {expected!r} "
+                                             f"(from {first if task is None and split is None else 'the caller'})")
+
+    # -- sequence protocol
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def __getitem__(self, i: int) -> Episode:
+        if not isinstance(i, (int, np.integer)):
+            raise TypeError(f"episode index must be an int, got {type(i).__name__}")
+        n = len(self._entries)
+        if not -n <= i < n:
+            raise IndexError(f"episode {i} out of range: {self.path} holds {n} episodes")
+        return load_episode(self._entries[int(i)][2])
+
+    def __iter__(self) -> Iterator[Episode]:
+        for i in range(len(self)):
+            yield self[i]
+
+    def __repr__(self) -> str:
+        return f"EpisodeDir({str(self.path)!r}, task={self.task!r}, split={self.split!r}, episodes={len(self)})"
+
+    # -- listing
+    def seeds(self) -> list[int]:
+        """Seeds of the episodes, in index order."""
+        return [seed for _i, seed, _p in self._entries]
+
+    def paths(self) -> list[Path]:
+        return [p for _i, _s, p in self._entries]
+
+    def indices(self) -> list[int]:
+        return [i for i, _s, _p in self._entries]
+
+    def next_index(self) -> int:
+        """Index for the next episode file (one past the highest)."""
+        return self._entries[-1][0] + 1 if self._entries else 0
+
+    def meta(self, i: int) -> dict[str, Any]:
+        """Metadata of episode ``i`` without loading its images."""
+        return read_meta(self._entries[i][2])

@@ -1,0 +1,113 @@
+"""Top-down orthographic RGB-D heightmap rendered in one ``getCameraImage`` call.
+
+Instead of Ravens' three perspective cameras fused into a heightmap, we render
+the heightmap directly: a camera straight above the workspace centre with an
+orthographic projection whose image rectangle is exactly the workspace
+(x 0.5 m over 160 columns, y 1.0 m over 320 rows, 3.125 mm per pixel). With an
+orthographic projection the depth buffer is linear in distance, so each pixel's
+height above the table is exact (up to float precision), and TinyRenderer
+samples each pixel at its centre, matching ``geometry.pixel_to_world``.
+
+Conventions (``etn.geometry``): ``depth[u, v]`` is the height above the table
+(m) at the cell centred on x = x0 + (v + .5) ps, y = y0 + (u + .5) ps. The near
+clipping plane sits at the top of the bounds (z = 0.28 m), so anything above it,
+such as the retreated robot, is not seen; the table reads 0 height.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from etn import geometry
+
+#: Height of the camera above the table (m). Any value above the bounds works
+#: for an orthographic camera; it only moves the clipping planes.
+EYE_HEIGHT = 1.0
+#: Light straight down; ambient + diffuse = 1 so a flat top face shows its exact rgb.
+LIGHT = dict(lightDirection=[0, 0, 1], lightColor=[1, 1, 1], lightDistance=10.0,
+             lightAmbientCoeff=0.6, lightDiffuseCoeff=0.4, lightSpecularCoeff=0.0, shadow=0)
+
+
+def ortho_matrix(left: float, right: float, bottom: float, top: float,
+                 near: float, far: float) -> list[float]:
+    """OpenGL orthographic projection as 16 floats in column-major order (as PyBullet wants)."""
+    m = np.array([
+        [2 / (right - left), 0, 0, -(right + left) / (right - left)],
+        [0, 2 / (top - bottom), 0, -(top + bottom) / (top - bottom)],
+        [0, 0, -2 / (far - near), -(far + near) / (far - near)],
+        [0, 0, 0, 1],
+    ])
+    return m.T.reshape(-1).tolist()
+
+
+class HeightmapCamera:
+    """Orthographic top-down camera over ``bounds`` with ``pixel_size`` cells.
+
+    ``render(world)`` returns ``{"color": uint8 (H, W, 3), "depth": float32 (H, W)
+    heights above the table in m, "segmentation": int32 (H, W) body ids, -1 for the
+    ground or nothing}`` with (H, W) = ``geometry.heightmap_shape(bounds, pixel_size)``.
+    """
+
+    def __init__(self, bounds=geometry.BOUNDS, pixel_size: float = geometry.PIXEL_SIZE):
+        self.bounds = np.asarray(bounds, dtype=np.float64)
+        self.pixel_size = float(pixel_size)
+        self.height, self.width = geometry.heightmap_shape(self.bounds, self.pixel_size)
+        (x0, x1), (y0, y1), (z0, z1) = self.bounds
+        cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+        self.eye_z = z0 + EYE_HEIGHT
+        # Looking down -z with "up" = +y: image columns run along +x and rows
+        # along -y (row 0 at y max); render() flips the rows into the u = +y convention.
+        self.view = [float(v) for v in
+                     _look_at(eye=(cx, cy, self.eye_z), target=(cx, cy, z0), up=(0, 1, 0))]
+        # Near plane at the top of the bounds hides everything above z1; the far
+        # plane sits a little below the table so the table itself is drawn.
+        self.near = self.eye_z - z1
+        self.far = self.eye_z - z0 + 0.05
+        hw, hh = 0.5 * (x1 - x0), 0.5 * (y1 - y0)
+        self.proj = ortho_matrix(-hw, hw, -hh, hh, self.near, self.far)
+
+    def render(self, world) -> dict[str, np.ndarray]:
+        """Render the heightmap of ``world`` (see class docstring for shapes)."""
+        p = world.p
+        _, _, rgba, zbuf, seg = p.getCameraImage(
+            self.width, self.height, viewMatrix=self.view, projectionMatrix=self.proj,
+            renderer=p.ER_TINY_RENDERER, **LIGHT)
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)
+        zbuf = np.asarray(zbuf, dtype=np.float64).reshape(self.height, self.width)
+        seg = np.asarray(seg, dtype=np.int64).reshape(self.height, self.width)
+        # Orthographic depth buffer: zbuf = (d - near) / (far - near), d = distance from the eye.
+        dist = self.near + zbuf * (self.far - self.near)
+        height = np.clip(self.eye_z - dist - self.bounds[2, 0], 0.0, None)
+        body = np.where(seg == world.ground_id, -1, seg)  # seg holds body ids, -1 for nothing
+        height[body < 0] = 0.0  # the table and empty pixels read exactly 0
+        flip = slice(None, None, -1)
+        return {
+            "color": np.ascontiguousarray(rgba[flip, :, :3]),
+            "depth": np.ascontiguousarray(height[flip], dtype=np.float32),
+            "segmentation": np.ascontiguousarray(body[flip], dtype=np.int32),
+        }
+
+
+def _look_at(eye, target, up) -> np.ndarray:
+    """OpenGL look-at view matrix, column-major 16 floats."""
+    eye, target, up = (np.asarray(a, dtype=np.float64) for a in (eye, target, up))
+    f = target - eye
+    f /= np.linalg.norm(f)
+    s = np.cross(f, up)
+    s /= np.linalg.norm(s)
+    u = np.cross(s, f)
+    m = np.eye(4)
+    m[0, :3], m[1, :3], m[2, :3] = s, u, -f
+    m[:3, 3] = -m[:3, :3] @ eye
+    return m.T.reshape(-1)
+
+
+_DEFAULT: HeightmapCamera | None = None
+
+
+def render(world) -> dict[str, np.ndarray]:
+    """Render the standard (320, 160) workspace heightmap of ``world``; see :class:`HeightmapCamera`."""
+    global _DEFAULT
+    if _DEFAULT is None:
+        _DEFAULT = HeightmapCamera()
+    return _DEFAULT.render(world)

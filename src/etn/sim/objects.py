@@ -1,0 +1,137 @@
+"""Procedural bodies built from boxes and cylinders (no asset files).
+
+A body is a list of *parts* in the body frame, fused into one PyBullet link
+with ``createCollisionShapeArray`` / ``createVisualShapeArray``. The body frame
+sits at ``position`` with yaw ``yaw`` (CCW about +z, radians); part offsets and
+yaws are in that frame, metres / radians.
+
+Example: a 4 cm red block resting on the table at (0.5, 0.1)::
+
+    block = box(world, (0.02, 0.02, 0.02), (0.5, 0.1), color=(1, 0, 0, 1))
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Friction defaults: high enough that a placed 4 cm block stays put on the table
+#: and on other blocks; spinning friction stops idle rotation.
+LATERAL_FRICTION = 0.8
+SPINNING_FRICTION = 0.001
+
+
+@dataclass(frozen=True)
+class Box:
+    """A box part. ``half_extents`` (hx, hy, hz) in m, centred at ``offset``, turned by ``yaw``."""
+
+    half_extents: tuple[float, float, float]
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw: float = 0.0
+
+    @property
+    def volume(self) -> float:
+        return 8.0 * float(np.prod(self.half_extents))
+
+    @property
+    def bottom(self) -> float:
+        """Lowest z of the part in the body frame."""
+        return self.offset[2] - self.half_extents[2]
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """A vertical cylinder part of ``radius`` and total ``height`` (m), centred at ``offset``."""
+
+    radius: float
+    height: float
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw: float = 0.0
+
+    @property
+    def volume(self) -> float:
+        return float(np.pi * self.radius**2 * self.height)
+
+    @property
+    def bottom(self) -> float:
+        return self.offset[2] - 0.5 * self.height
+
+
+def _shape_args(p, parts) -> dict:
+    """Keyword arguments shared by createCollisionShapeArray and createVisualShapeArray."""
+    args = dict(shapeTypes=[], halfExtents=[], radii=[], lengths=[],
+                collisionFramePositions=[], collisionFrameOrientations=[])
+    for part in parts:
+        if isinstance(part, Box):
+            args["shapeTypes"].append(p.GEOM_BOX)
+            args["halfExtents"].append(list(part.half_extents))
+            args["radii"].append(0.0)
+            args["lengths"].append(0.0)
+        elif isinstance(part, Cylinder):
+            args["shapeTypes"].append(p.GEOM_CYLINDER)
+            args["halfExtents"].append([0.0, 0.0, 0.0])
+            args["radii"].append(part.radius)
+            args["lengths"].append(part.height)
+        else:
+            raise TypeError(f"unknown part {part!r}")
+        args["collisionFramePositions"].append(list(part.offset))
+        args["collisionFrameOrientations"].append(p.getQuaternionFromEuler([0, 0, part.yaw]))
+    return args
+
+
+def make_body(world, parts, position, yaw: float = 0.0, mass: float = 0.1,
+              color=(0.5, 0.5, 0.5, 1.0), fixed: bool = False, collision: bool = True,
+              kind: str | None = None, friction: float = LATERAL_FRICTION) -> int:
+    """Create one body from ``parts`` and register it with ``world``; returns its body id.
+
+    Args:
+        world: the :class:`etn.sim.world.World`.
+        parts: list of :class:`Box` / :class:`Cylinder` in the body frame.
+        position: (x, y, z) of the body frame in world metres, or (x, y) to
+            rest the body's lowest part on the table (z = -lowest part bottom).
+        yaw: body yaw about +z, radians.
+        mass: kg; ignored (0, static) when ``fixed`` or without collision.
+        color: rgba in 0..1, one colour for the whole body.
+        fixed: a static body (mass 0) that does not move and cannot be picked.
+        collision: False for a visual-only marker (e.g. a goal zone).
+        kind: registry kind; default "fixed" for static bodies, else "rigid".
+        friction: lateral friction of the body.
+    """
+    p = world.p
+    parts = list(parts)
+    if len(position) == 2:
+        position = (position[0], position[1], -min(part.bottom for part in parts))
+    static = fixed or not collision
+    args = _shape_args(p, parts)
+    col = -1
+    if collision:
+        col = p.createCollisionShapeArray(**args)
+    vis = p.createVisualShapeArray(
+        shapeTypes=args["shapeTypes"], halfExtents=args["halfExtents"], radii=args["radii"],
+        lengths=args["lengths"], visualFramePositions=args["collisionFramePositions"],
+        visualFrameOrientations=args["collisionFrameOrientations"])
+    # Centre of mass at the volume-weighted centroid of the parts, so that
+    # asymmetric bodies (an L block) balance where they physically should.
+    volumes = np.array([part.volume for part in parts])
+    com = (np.array([part.offset for part in parts]) * volumes[:, None]).sum(0) / volumes.sum()
+    body = p.createMultiBody(
+        baseMass=0.0 if static else float(mass), baseCollisionShapeIndex=col,
+        baseVisualShapeIndex=vis, basePosition=list(position),
+        baseOrientation=p.getQuaternionFromEuler([0, 0, yaw]),
+        baseInertialFramePosition=com.tolist())
+    p.changeVisualShape(body, -1, rgbaColor=list(color), specularColor=[0, 0, 0])
+    if collision:
+        p.changeDynamics(body, -1, lateralFriction=friction, spinningFriction=SPINNING_FRICTION)
+    world.add_body(body, kind or ("fixed" if static else "rigid"))
+    return body
+
+
+def box(world, half_extents, position, yaw: float = 0.0, **kwargs) -> int:
+    """A single box of ``half_extents`` (m) centred at ``position``; see :func:`make_body`."""
+    return make_body(world, [Box(tuple(half_extents))], position, yaw=yaw, **kwargs)
+
+
+def cylinder(world, radius: float, height: float, position, yaw: float = 0.0, **kwargs) -> int:
+    """A single vertical cylinder centred at ``position``; see :func:`make_body`."""
+    return make_body(world, [Cylinder(radius, height)], position, yaw=yaw, **kwargs)

@@ -1,0 +1,173 @@
+"""One PyBullet physics world: ground, robot, effector and a registry of bodies.
+
+Each :class:`World` owns its own PyBullet client in DIRECT mode (through
+``pybullet_utils.bullet_client.BulletClient``), so several worlds can live in
+one process without sharing state. Task code talks to PyBullet through
+``world.p`` and never through the global ``pybullet`` module.
+
+Frames: world metres, z up, the table top (ground) at z = 0, quaternions in
+PyBullet's (x, y, z, w) order.
+
+All motion is bounded in *simulated steps*; nothing here looks at wall-clock
+time, so results do not depend on machine speed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet
+import pybullet_data
+from pybullet_utils.bullet_client import BulletClient
+
+#: Body kinds accepted by :meth:`World.add_body`.
+KINDS = ("rigid", "fixed", "deformable")
+#: Table colour: a neutral dark grey, as in Ravens' workspace.
+TABLE_RGBA = (0.2, 0.2, 0.2, 1.0)
+#: A body counts as at rest below this linear speed (m/s), as in Ravens.
+REST_SPEED = 0.005
+
+
+class World:
+    """A physics world with a ground plane at z = 0 and (optionally) a robot.
+
+    Args:
+        hz: simulation rate; one :meth:`step` advances 1/hz seconds.
+        effector: ``"suction"`` for a Panda with a suction cup, or ``None``
+            for a scene-only world without a robot (handy for fast scene tests).
+
+    Attributes:
+        p: the world's own bullet client (use it instead of ``pybullet``).
+        robot: the :class:`etn.sim.robot.Panda`, or ``None``.
+        effector: the :class:`etn.sim.effectors.Effector`, or ``None``.
+        ground_id: body id of the ground plane.
+        steps: number of simulation steps taken since the last :meth:`reset`.
+    """
+
+    def __init__(self, hz: int = 480, effector: str | None = "suction"):
+        if effector not in ("suction", None):
+            raise ValueError(f"unknown effector {effector!r}")
+        self.hz = int(hz)
+        self.effector_name = effector
+        self.p = BulletClient(connection_mode=pybullet.DIRECT)
+        self.p.setAdditionalSearchPath(pybullet_data.getDataPath())
+        self.robot = None
+        self.effector = None
+        self.ground_id = -1
+        self.steps = 0
+        self._kinds: dict[int, str] = {}
+        self.reset()
+
+    # ------------------------------------------------------------------ scene
+    def reset(self) -> None:
+        """Empty the scene, then add the ground, the robot at home and the effector."""
+        p = self.p
+        p.resetSimulation()
+        p.setGravity(0.0, 0.0, -9.8)
+        p.setTimeStep(1.0 / self.hz)
+        self._kinds = {}
+        self.steps = 0
+        self.ground_id = self._make_ground()
+        self.robot = None
+        self.effector = None
+        if self.effector_name is not None:
+            # Imported here because robot/effector modules take a World as argument.
+            from etn.sim.effectors import Suction
+            from etn.sim.robot import Panda
+
+            self.robot = Panda(self)
+            self.effector = Suction(self, self.robot)
+            self.robot.go_home()
+
+    def _make_ground(self) -> int:
+        """Collision: an infinite plane at exactly z = 0 (exact resting heights).
+
+        Visual: a thin dark-grey box whose top face is at z = 0, because
+        TinyRenderer does not draw plane shapes.
+        """
+        p = self.p
+        col = p.createCollisionShape(p.GEOM_PLANE)
+        vis = p.createVisualShape(
+            p.GEOM_BOX, halfExtents=[3.0, 3.0, 0.005], visualFramePosition=[0, 0, -0.005],
+            rgbaColor=TABLE_RGBA, specularColor=[0, 0, 0])
+        body = p.createMultiBody(0, col, vis, basePosition=[0, 0, 0])
+        p.changeDynamics(body, -1, lateralFriction=1.0)
+        return body
+
+    def add_body(self, body_id: int, kind: str = "rigid") -> int:
+        """Register ``body_id`` as ``kind`` ("rigid", "fixed" or "deformable"); returns it.
+
+        Only rigid bodies can be picked by the suction and are waited on by :meth:`settle`.
+        """
+        if kind not in KINDS:
+            raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+        self._kinds[int(body_id)] = kind
+        return int(body_id)
+
+    def remove_body(self, body_id: int) -> None:
+        """Delete a body from the simulation and the registry."""
+        self._kinds.pop(int(body_id), None)
+        self.p.removeBody(int(body_id))
+
+    def kind(self, body_id: int) -> str | None:
+        """The registered kind of ``body_id``, or ``None`` if it is not registered."""
+        return self._kinds.get(int(body_id))
+
+    @property
+    def rigid_ids(self) -> list[int]:
+        return [b for b, k in self._kinds.items() if k == "rigid"]
+
+    @property
+    def fixed_ids(self) -> list[int]:
+        return [b for b, k in self._kinds.items() if k == "fixed"]
+
+    @property
+    def deformable_ids(self) -> list[int]:
+        return [b for b, k in self._kinds.items() if k == "deformable"]
+
+    def pose(self, body_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """World pose of a body's base: (xyz (3,) in m, quaternion xyzw (4,))."""
+        pos, quat = self.p.getBasePositionAndOrientation(int(body_id))
+        return np.array(pos), np.array(quat)
+
+    # --------------------------------------------------------------- dynamics
+    def step(self, n: int = 1) -> None:
+        """Advance the simulation by ``n`` steps of 1/hz s."""
+        for _ in range(int(n)):
+            self.p.stepSimulation()
+        self.steps += int(n)
+
+    def is_at_rest(self, speed: float = REST_SPEED) -> bool:
+        """True if every rigid body's linear speed is below ``speed`` (m/s)."""
+        for b in self.rigid_ids:
+            v, _ = self.p.getBaseVelocity(b)
+            if np.linalg.norm(v) >= speed:
+                return False
+        return True
+
+    def settle(self, max_steps: int = 2000, speed: float = REST_SPEED) -> bool:
+        """Step until every rigid body moves slower than ``speed`` m/s.
+
+        Returns False if they are still moving after ``max_steps`` steps.
+        At least one step is always taken so that fresh contacts are resolved.
+        """
+        for _ in range(max(1, int(max_steps))):
+            self.step()
+            if self.is_at_rest(speed):
+                return True
+        return False
+
+    def pick_place(self, pick, place) -> tuple[bool, str]:
+        """Shortcut for :func:`etn.sim.primitives.pick_place` on this world."""
+        from etn.sim.primitives import pick_place
+
+        return pick_place(self, pick, place)
+
+    def close(self) -> None:
+        """Disconnect the physics client; the world is unusable afterwards."""
+        try:
+            self.p.disconnect()
+        except pybullet.error:
+            pass
+
+    def __del__(self):
+        self.close()
