@@ -88,6 +88,97 @@ def show(
     _emit(command="show", out=str(out), **(result or {}))
 
 
+@app.command()
+def train(
+    task: str = typer.Argument(..., help="task name, see `etn tasks`"),
+    data: Path = typer.Option(..., help="folder of training demonstrations (`etn demos`)"),
+    out: Path = typer.Option(..., help="run folder (re-running the same command resumes)"),
+    agent: str = typer.Option("equivariant", help="agent, see `etn agents`"),
+    demos: int = typer.Option(1, min=1, help="use the first N episodes of --data"),
+    steps: int = typer.Option(1000, min=1, help="SGD steps in total"),
+    batch_size: int = typer.Option(1, min=1, help="samples per SGD step (the paper uses 1)"),
+    lr: float = typer.Option(1e-4, help="Adam learning rate (paper: 1e-4)"),
+    size: str = typer.Option("lite", help="network size: lite (CPU) or default (paper)"),
+    eval_every: int = typer.Option(0, min=0, help="evaluate on test seeds every K steps (0: never)"),
+    eval_episodes: int = typer.Option(10, min=1, help="test episodes per periodic evaluation"),
+    save_every: int = typer.Option(0, min=0, help="checkpoint every K steps (0: automatic)"),
+    seed: int = typer.Option(0, help="seed for sampling, augmentation and initialisation"),
+    augment: bool = typer.Option(True, help="random SE(2) augmentation"),
+    device: str = typer.Option("auto", help="auto, cpu or cuda"),
+) -> None:
+    """Train an agent on demonstrations; checkpoints, TensorBoard and metrics.jsonl go to --out."""
+    from etn.config import TrainConfig
+    from etn.train import train as run_training
+
+    config = TrainConfig(
+        task=task, data=str(data), out=str(out), agent=agent, size=size, demos=demos, steps=steps,
+        batch_size=batch_size, lr=lr, augment=augment, seed=seed, device=device,
+        eval_every=eval_every, eval_episodes=eval_episodes, save_every=save_every,
+    )
+    try:
+        result = run_training(config)
+    except ValueError as err:
+        _fail(str(err))
+    _emit(command="train", task=task, agent=agent, demos=demos, **result)
+
+
+@app.command()
+def evaluate(
+    run: Path = typer.Argument(..., help="run folder (or a checkpoint file)"),
+    episodes: int = typer.Option(10, min=1, help="test episodes (odd seeds 1, 3, 5, ...)"),
+    checkpoint: str = typer.Option("last", help="last, best, a step number, or all"),
+    video: Optional[Path] = typer.Option(None, help="write the rollouts as a .gif"),
+    device: str = typer.Option("auto", help="auto, cpu or cuda"),
+) -> None:
+    """Roll the policy out on unseen test seeds; report mean reward and the share solved."""
+    from etn.checkpoint import CheckpointError, list_checkpoints
+    from etn.evaluate import evaluate_agent, write_video
+    from etn.policy import load_agent
+
+    try:
+        which = [str(s) for s, _ in list_checkpoints(run)] if checkpoint == "all" else [checkpoint]
+        if not which:
+            _fail(f"{run} holds no checkpoints")
+        result = None
+        for w in which:
+            agent, coder, config, step = load_agent(run, w, device)
+            frames = [] if video else None
+            result = evaluate_agent(agent, coder, config.task, episodes, next(agent.parameters()).device.type,
+                                    progress=True, frames=frames)
+            typer.echo(f"step={step} mean_reward={result['mean_reward']:.4f} solved={result['solved']:.3f}")
+            if video:
+                write_video(frames, video)
+    except (ValueError, CheckpointError) as err:
+        _fail(str(err))
+    _emit(command="evaluate", task=config.task, agent=config.agent, step=step, episodes=result["episodes"],
+          mean_reward=result["mean_reward"], solved=result["solved"])
+
+
+@app.command()
+def plot(
+    runs: list[Path] = typer.Argument(..., help="run folders"),
+    out: Path = typer.Option(Path("curves.png"), help="PNG to write"),
+) -> None:
+    """Success (mean reward on test seeds) vs SGD steps of one or several runs."""
+    from etn.plots import plot_curves
+
+    try:
+        n = plot_curves(runs, out)
+    except ValueError as err:
+        _fail(str(err))
+    _emit(command="plot", out=str(out), runs=len(runs), points=n)
+
+
+@app.command()
+def agents() -> None:
+    """List the agents (models and ablations) that `etn train --agent` accepts."""
+    from etn.agents.registry import AGENTS
+
+    for name, spec in AGENTS.items():
+        typer.echo(f"{name:24s} {spec.description}")
+    _emit(command="agents", n_agents=len(AGENTS))
+
+
 @bench_app.command("sim")
 def bench_sim(
     task: str = typer.Option("block-insertion", help="task name"),

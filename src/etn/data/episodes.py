@@ -224,6 +224,11 @@ class Episode:
         )
         return meta
 
+    @property
+    def metadata(self) -> dict:
+        """Alias of :meth:`meta` (the stored JSON metadata as a dict)."""
+        return self.meta()
+
     def validate(self) -> None:
         """Raise ``ValueError`` if shapes or dtypes are inconsistent."""
         t = self.n_steps
@@ -372,6 +377,9 @@ def load_episode(path: os.PathLike | str) -> Episode:
     if ep.seed != int(meta["seed"]) or ep.n_steps != int(meta["n_steps"]):
         raise DatasetError(path, f"arrays (seed {ep.seed}, {ep.n_steps} steps) disagree with metadata "
                                  f"(seed {meta['seed']}, {meta['n_steps']} steps)")
+    parsed = parse_filename(path.name)
+    if parsed is not None and parsed[1] != ep.seed:
+        raise DatasetError(path, f"file name says seed {parsed[1]}, the file holds seed {ep.seed}")
     return ep
 
 
@@ -430,17 +438,20 @@ class EpisodeDir:
 
     def check(self, task: str | None = None, split: str | None = None) -> None:
         """Read every file's metadata; raise :class:`DatasetError` on the first problem."""
+        expected = {"task": task or self.task, "split": split or self.split}
+        source = {k: "requested" if v is not None else None for k, v in expected.items()}
         for _index, seed, path in self._entries:
             meta = read_meta(path)
             if int(meta["seed"]) != seed:
                 raise DatasetError(path, f"file name says seed {seed}, metadata says {meta['seed']}")
-            for key, expected in (("task", task or self.task), ("split", split or self.split)):
-                if expected is None:
-                    setattr(self, key, meta[key])
-                elif meta[key] != expected:
-                    first = self._entries[0][2].name
-                    raise DatasetError(path, f"{key} is {meta[key]!r}, but this dataset is {expected!r} "
-                                             f"(from {first if task is None and split is None else 'the caller'})")
+            for key in ("task", "split"):
+                if expected[key] is None:
+                    expected[key], source[key] = meta[key], f"as in {path.name}"
+                elif meta[key] != expected[key]:
+                    raise DatasetError(path, f"{key} is {meta[key]!r}, but this dataset's {key} is "
+                                             f"{expected[key]!r} ({source[key]})")
+        self.task = expected["task"]
+        self.split = expected["split"]
 
     # -- sequence protocol
     def __len__(self) -> int:

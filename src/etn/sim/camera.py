@@ -3,22 +3,38 @@
 Instead of Ravens' three perspective cameras fused into a heightmap, we render
 the heightmap directly: a camera straight above the workspace centre with an
 orthographic projection whose image rectangle is exactly the workspace
-(x 0.5 m over 160 columns, y 1.0 m over 320 rows, 3.125 mm per pixel). With an
-orthographic projection the depth buffer is linear in distance, so each pixel's
-height above the table is exact (up to float precision), and TinyRenderer
-samples each pixel at its centre, matching ``geometry.pixel_to_world``.
+(x 0.5 m over 160 columns, y 1.0 m over 320 rows, 3.125 mm per pixel).
 
 Conventions (``etn.geometry``): ``depth[u, v]`` is the height above the table
 (m) at the cell centred on x = x0 + (v + .5) ps, y = y0 + (u + .5) ps. The near
 clipping plane sits at the top of the bounds (z = 0.28 m), so anything above it,
 such as the retreated robot, is not seen; the table reads 0 height.
+
+Two TinyRenderer facts (measured, see tests/sim/test_camera.py) shape the matrix:
+
+* It samples pixel i at screen coordinate i, the pixel's *corner*, so the
+  projection window is shifted by half a pixel to sample cell centres.
+* PyBullet reads near/far back out of the projection matrix *as if it were a
+  perspective one*, clips fragments nearer than that near, and returns
+  ``zbuf = f/(f-n) * (1 - n/d)`` for eye distance d. So the z row of our
+  matrix is the perspective z row for the near/far we want, while the x, y and
+  w rows are orthographic; ``d = n / (1 - zbuf (f-n)/f)`` is then exact.
+
+Speed: the table has no visual shape (pixels where nothing is drawn are painted
+the table colour in numpy), and the bodies in ``world.camera_hidden_ids`` (the
+robot and effector, which sit above the near plane whenever an observation is
+taken) are made transparent for the call, since TinyRenderer skips alpha-0
+shapes. Rasterising the Panda's meshes would otherwise cost ~15 ms per image.
 """
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import numpy as np
 
 from etn import geometry
+from etn.sim.world import TABLE_RGBA
 
 #: Height of the camera above the table (m). Any value above the bounds works
 #: for an orthographic camera; it only moves the clipping planes.
@@ -30,11 +46,15 @@ LIGHT = dict(lightDirection=[0, 0, 1], lightColor=[1, 1, 1], lightDistance=10.0,
 
 def ortho_matrix(left: float, right: float, bottom: float, top: float,
                  near: float, far: float) -> list[float]:
-    """OpenGL orthographic projection as 16 floats in column-major order (as PyBullet wants)."""
+    """Orthographic x/y projection with a perspective-style z row (see module docstring).
+
+    Window edges in the camera frame (m), near/far as eye distances (m);
+    returns 16 floats in column-major order, as PyBullet wants.
+    """
     m = np.array([
         [2 / (right - left), 0, 0, -(right + left) / (right - left)],
         [0, 2 / (top - bottom), 0, -(top + bottom) / (top - bottom)],
-        [0, 0, -2 / (far - near), -(far + near) / (far - near)],
+        [0, 0, -(far + near) / (far - near), -2 * far * near / (far - near)],
         [0, 0, 0, 1],
     ])
     return m.T.reshape(-1).tolist()
@@ -63,29 +83,50 @@ class HeightmapCamera:
         # plane sits a little below the table so the table itself is drawn.
         self.near = self.eye_z - z1
         self.far = self.eye_z - z0 + 0.05
-        hw, hh = 0.5 * (x1 - x0), 0.5 * (y1 - y0)
-        self.proj = ortho_matrix(-hw, hw, -hh, hh, self.near, self.far)
+        # Half-pixel shift: TinyRenderer samples pixel i at the window edge + i pixels.
+        hw, hh, half = 0.5 * (x1 - x0), 0.5 * (y1 - y0), 0.5 * self.pixel_size
+        self.proj = ortho_matrix(-hw + half, hw + half, -hh + half, hh + half, self.near, self.far)
 
     def render(self, world) -> dict[str, np.ndarray]:
         """Render the heightmap of ``world`` (see class docstring for shapes)."""
         p = world.p
-        _, _, rgba, zbuf, seg = p.getCameraImage(
-            self.width, self.height, viewMatrix=self.view, projectionMatrix=self.proj,
-            renderer=p.ER_TINY_RENDERER, **LIGHT)
+        with _hidden(p, world.camera_hidden_ids):
+            _, _, rgba, zbuf, seg = p.getCameraImage(
+                self.width, self.height, viewMatrix=self.view, projectionMatrix=self.proj,
+                renderer=p.ER_TINY_RENDERER, **LIGHT)
         rgba = np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)
         zbuf = np.asarray(zbuf, dtype=np.float64).reshape(self.height, self.width)
         seg = np.asarray(seg, dtype=np.int64).reshape(self.height, self.width)
-        # Orthographic depth buffer: zbuf = (d - near) / (far - near), d = distance from the eye.
-        dist = self.near + zbuf * (self.far - self.near)
+        n, f = self.near, self.far
+        dist = n / (1.0 - zbuf * (f - n) / f)  # eye distance, inverting PyBullet's zbuf
         height = np.clip(self.eye_z - dist - self.bounds[2, 0], 0.0, None)
         body = np.where(seg == world.ground_id, -1, seg)  # seg holds body ids, -1 for nothing
-        height[body < 0] = 0.0  # the table and empty pixels read exactly 0
+        table = body < 0
+        height[table] = 0.0  # the table reads exactly 0
+        color = rgba[:, :, :3].copy()
+        color[table] = np.round(np.asarray(TABLE_RGBA[:3]) * 255).astype(np.uint8)
         flip = slice(None, None, -1)
         return {
-            "color": np.ascontiguousarray(rgba[flip, :, :3]),
+            "color": np.ascontiguousarray(color[flip]),
             "depth": np.ascontiguousarray(height[flip], dtype=np.float32),
             "segmentation": np.ascontiguousarray(body[flip], dtype=np.int32),
         }
+
+
+@contextmanager
+def _hidden(p, body_ids):
+    """Make ``body_ids`` transparent (alpha 0) inside the block, then restore their colours."""
+    saved = []
+    for body in body_ids:
+        for shape in p.getVisualShapeData(body):
+            link, rgba = shape[1], shape[7]
+            saved.append((body, link, rgba))
+            p.changeVisualShape(body, link, rgbaColor=[rgba[0], rgba[1], rgba[2], 0.0])
+    try:
+        yield
+    finally:
+        for body, link, rgba in saved:
+            p.changeVisualShape(body, link, rgbaColor=list(rgba))
 
 
 def _look_at(eye, target, up) -> np.ndarray:

@@ -40,6 +40,8 @@ class World:
         robot: the :class:`etn.sim.robot.Panda`, or ``None``.
         effector: the :class:`etn.sim.effectors.Effector`, or ``None``.
         ground_id: body id of the ground plane.
+        camera_hidden_ids: bodies the heightmap camera skips (the robot and its
+            effector; see ``etn.sim.camera``).
         steps: number of simulation steps taken since the last :meth:`reset`.
     """
 
@@ -55,6 +57,7 @@ class World:
         self.ground_id = -1
         self.steps = 0
         self._kinds: dict[int, str] = {}
+        self.camera_hidden_ids: list[int] = []
         self.reset()
 
     # ------------------------------------------------------------------ scene
@@ -65,6 +68,7 @@ class World:
         p.setGravity(0.0, 0.0, -9.8)
         p.setTimeStep(1.0 / self.hz)
         self._kinds = {}
+        self.camera_hidden_ids = []
         self.steps = 0
         self.ground_id = self._make_ground()
         self.robot = None
@@ -79,16 +83,17 @@ class World:
             self.robot.go_home()
 
     def _make_ground(self) -> int:
-        """Collision: an infinite plane at exactly z = 0 (exact resting heights).
+        """An infinite collision plane at exactly z = 0 (exact resting heights).
 
-        Visual: a thin dark-grey box whose top face is at z = 0, because
-        TinyRenderer does not draw plane shapes.
+        It has no visual shape: the camera paints every pixel where nothing is
+        drawn in ``TABLE_RGBA`` at height 0, which is what a flat table at z = 0
+        would render, at a fraction of the cost of shading a full-screen quad.
         """
         p = self.p
         col = p.createCollisionShape(p.GEOM_PLANE)
-        vis = p.createVisualShape(
-            p.GEOM_BOX, halfExtents=[3.0, 3.0, 0.005], visualFramePosition=[0, 0, -0.005],
-            rgbaColor=TABLE_RGBA, specularColor=[0, 0, 0])
+        # A transparent stand-in visual: without any visual shape, PyBullet would
+        # render the collision plane itself.
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[0.01] * 3, rgbaColor=[0, 0, 0, 0])
         body = p.createMultiBody(0, col, vis, basePosition=[0, 0, 0])
         p.changeDynamics(body, -1, lateralFriction=1.0)
         return body

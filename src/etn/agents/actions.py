@@ -1,0 +1,70 @@
+"""Encoding world actions as network labels and decoding network outputs as world actions.
+
+Labels (what the networks are trained on):
+
+* pick cell ``pick_uv`` (row, col) and, for the parallel-jaw gripper, the pick
+  angle bin ``pick_bin`` in [0, n_pick_angles): image angle ``pick_bin * pi / n``
+  (the gripper is bilaterally symmetric, so angles are taken modulo pi);
+* place cell ``place_uv`` and place rotation bin ``place_bin`` in [0, n_rotations):
+  the picked object turned by image angle ``place_bin * 2 pi / n``.
+
+World yaws are counter-clockwise about +z; the heightmap is a mirror image of
+the world (rows along +y), so an image angle is minus the world yaw
+(``geometry.image_angle``). The object turns by ``place.theta - pick.theta``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from etn import geometry
+
+
+@dataclass(frozen=True)
+class ActionCoder:
+    """Converts between world actions and (pixel, angle-bin) labels for one observation grid."""
+
+    n_rotations: int = 36
+    n_pick_angles: int = 18
+    bounds: tuple = tuple(map(tuple, geometry.BOUNDS))
+    pixel_size: float = geometry.PIXEL_SIZE
+
+    # -- world -> labels ---------------------------------------------------
+    def pick_bin(self, pick_theta: float) -> int:
+        """Pick-angle bin of a gripper yaw (bilateral: modulo pi)."""
+        return geometry.angle_to_bin(geometry.image_angle(pick_theta), self.n_pick_angles, period=math.pi)
+
+    def place_bin(self, pick_theta: float, place_theta: float) -> int:
+        """Rotation bin of the object's turn between pick and place."""
+        turn = geometry.image_angle(place_theta - pick_theta)
+        return geometry.angle_to_bin(turn, self.n_rotations)
+
+    def pixel(self, xy) -> tuple[int, int]:
+        return geometry.world_to_pixel(xy, np.asarray(self.bounds), self.pixel_size)
+
+    # -- labels -> world ---------------------------------------------------
+    def pick_theta(self, pick_bin: int | None) -> float:
+        """World yaw of a pick-angle bin (0 for suction, which has no bin)."""
+        if pick_bin is None:
+            return 0.0
+        return geometry.wrap_angle(-geometry.bin_to_angle(pick_bin, self.n_pick_angles, period=math.pi))
+
+    def place_theta(self, pick_theta: float, place_bin: int) -> float:
+        turn_image = place_bin * 2.0 * math.pi / self.n_rotations
+        return geometry.wrap_angle(pick_theta - turn_image)
+
+    def world_xy(self, uv) -> tuple[float, float]:
+        return geometry.pixel_to_world(uv, np.asarray(self.bounds), self.pixel_size)
+
+    def decode(self, pick_uv, pick_bin, place_uv, place_bin) -> dict:
+        """Network argmaxes -> ``{"pick": (x, y, theta), "place": (x, y, theta)}``."""
+        pick_theta = self.pick_theta(pick_bin)
+        px, py = self.world_xy(pick_uv)
+        qx, qy = self.world_xy(place_uv)
+        return {
+            "pick": (px, py, pick_theta),
+            "place": (qx, qy, self.place_theta(pick_theta, place_bin)),
+        }

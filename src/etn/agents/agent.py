@@ -1,0 +1,125 @@
+"""An agent: a pick network, an optional pick-angle network and a place network.
+
+The pick network maps the observation (B, 4, H, W) either to pick logits
+(B, H, W) (suction, or the equivariant gripper whose angle comes from a
+separate f_theta) or to (B, A, H, W) with one channel per pick angle (the
+Transporter baseline's rotated-input gripper variant). The angle network maps
+(observation, pick cell) to (B, A). The place network maps (observation, pick
+cell) to (B, R, H, W) place logits over R object rotations.
+
+Training uses cross-entropy against one-hot labels (pixel x angle), as in the
+paper. ``act`` takes the argmax of each distribution in turn: pick cell, then
+pick angle, then place cell and rotation.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+class Agent(nn.Module):
+    def __init__(self, pick: nn.Module, place: nn.Module, angle: nn.Module | None = None):
+        super().__init__()
+        self.pick = pick
+        self.place = place
+        self.angle = angle
+
+    # -- state for checkpoints (skip derived e2cnn tensors where the nets allow it) --
+    def learnable_state_dict(self) -> dict[str, torch.Tensor]:
+        state = {}
+        for name, net in self.named_children():
+            sub = net.learnable_state_dict() if hasattr(net, "learnable_state_dict") else net.state_dict()
+            state.update({f"{name}.{k}": v for k, v in sub.items()})
+        return state
+
+    def load_learnable_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        for name, net in self.named_children():
+            prefix = f"{name}."
+            sub = {k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}
+            if hasattr(net, "load_learnable_state_dict"):
+                net.load_learnable_state_dict(sub)
+            else:
+                net.load_state_dict(sub)
+        unknown = [k for k in state if k.split(".", 1)[0] not in dict(self.named_children())]
+        if unknown:
+            raise RuntimeError(f"unexpected keys in state: {unknown[:5]}")
+
+    @property
+    def pick_has_angles(self) -> bool:
+        """True when the pick network itself outputs one channel per pick angle."""
+        return getattr(self.pick, "n_angles", None) is not None
+
+    @property
+    def uses_pick_angle(self) -> bool:
+        return self.angle is not None or self.pick_has_angles
+
+    # -- training ----------------------------------------------------------------
+    def loss(self, obs: torch.Tensor, labels: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
+        """Cross-entropy of pick (+ angle) and place against one-hot labels.
+
+        obs: (B, 4, H, W). labels: ``pick_uv`` (B, 2), ``place_uv`` (B, 2),
+        ``place_bin`` (B,), and ``pick_bin`` (B,) for grippers.
+        """
+        b, _, h, w = obs.shape
+        pick_uv, place_uv = labels["pick_uv"], labels["place_uv"]
+        pick_logits = self.pick(obs)
+        if self.pick_has_angles:
+            a = pick_logits.shape[1]
+            target = (labels["pick_bin"] * h + pick_uv[:, 0]) * w + pick_uv[:, 1]
+            pick_loss = F.cross_entropy(pick_logits.reshape(b, a * h * w), target)
+        else:
+            target = pick_uv[:, 0] * w + pick_uv[:, 1]
+            pick_loss = F.cross_entropy(pick_logits.reshape(b, h * w), target)
+        metrics = {"loss/pick": pick_loss.detach()}
+        total = pick_loss
+        if self.angle is not None:
+            angle_loss = F.cross_entropy(self.angle(obs, pick_uv), labels["pick_bin"])
+            metrics["loss/angle"] = angle_loss.detach()
+            total = total + angle_loss
+        place_logits = self.place(obs, pick_uv)  # (B, R, H, W)
+        r = place_logits.shape[1]
+        target = (labels["place_bin"] * h + place_uv[:, 0]) * w + place_uv[:, 1]
+        place_loss = F.cross_entropy(place_logits.reshape(b, r * h * w), target)
+        metrics["loss/place"] = place_loss.detach()
+        total = total + place_loss
+        metrics["loss"] = total.detach()
+        return total, metrics
+
+    # -- inference ---------------------------------------------------------------
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor) -> dict:
+        """Argmax actions for a batch of one: pick cell and angle bin, place cell and bin.
+
+        Returns plain ints plus the logits maps (for drawing heatmaps):
+        ``pick_uv``, ``pick_bin`` (None for suction), ``place_uv``, ``place_bin``,
+        ``pick_logits`` (H, W), ``place_logits`` (R, H, W).
+        """
+        if obs.shape[0] != 1:
+            raise ValueError(f"act takes a batch of one observation, got {obs.shape[0]}")
+        _, _, h, w = obs.shape
+        pick_logits = self.pick(obs)[0]
+        pick_bin = None
+        if self.pick_has_angles:
+            flat = int(pick_logits.reshape(-1).argmax())
+            pick_bin, cell = divmod(flat, h * w)
+            pick_map = pick_logits[pick_bin]
+        else:
+            cell = int(pick_logits.reshape(-1).argmax())
+            pick_map = pick_logits
+        pick_uv = divmod(cell, w)
+        uv = torch.tensor([pick_uv], dtype=torch.long, device=obs.device)
+        if self.angle is not None:
+            pick_bin = int(self.angle(obs, uv)[0].argmax())
+        place_logits = self.place(obs, uv)[0]
+        flat = int(place_logits.reshape(-1).argmax())
+        place_bin, cell = divmod(flat, h * w)
+        return {
+            "pick_uv": (int(pick_uv[0]), int(pick_uv[1])),
+            "pick_bin": pick_bin,
+            "place_uv": divmod(cell, w),
+            "place_bin": int(place_bin),
+            "pick_logits": pick_map,
+            "place_logits": place_logits,
+        }

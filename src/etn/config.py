@@ -1,0 +1,83 @@
+"""Typed configuration of a training run, saved as JSON next to every checkpoint."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+@dataclass
+class TrainConfig:
+    """Everything that defines a training run.
+
+    ``gripper`` is filled from the task (its end effector) when the run starts,
+    so a saved run can rebuild its networks without the simulator.
+    """
+
+    task: str
+    data: str
+    out: str
+    agent: str = "equivariant"
+    size: str = "lite"
+    demos: int = 1
+    steps: int = 1000
+    batch_size: int = 1
+    lr: float = 1e-4
+    augment: bool = True
+    seed: int = 0
+    device: str = "auto"
+    eval_every: int = 0
+    eval_episodes: int = 10
+    save_every: int = 0
+    gripper: bool = False
+    n_rotations: int = 36
+    n_pick_angles: int = 18
+    version: int = field(default=1)
+
+    #: fields that may differ when a run is resumed (they do not change the model or data)
+    RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "save_every", "device", "out")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "TrainConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"unknown config fields: {', '.join(unknown)}")
+        return cls(**data)
+
+    def save(self, path: str | Path) -> None:
+        from etn.checkpoint import atomic_write_text
+
+        atomic_write_text(Path(path), json.dumps(self.to_dict(), indent=2, sort_keys=True) + "\n")
+
+    @classmethod
+    def load(cls, path: str | Path) -> "TrainConfig":
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as err:
+            raise ValueError(f"cannot read run config {path}: {err}") from err
+        return cls.from_dict(data)
+
+    def differences(self, other: "TrainConfig") -> list[str]:
+        """Fields (other than the resumable ones) whose values differ."""
+        a, b = self.to_dict(), other.to_dict()
+        return [k for k in a if k not in self.RESUMABLE_CHANGES and a[k] != b[k]]
+
+
+def resolve_device(device: str) -> str:
+    """'auto' -> 'cuda' when available, else 'cpu'; validates explicit choices."""
+    import torch
+
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
+        raise ValueError(f"device must be auto, cpu or cuda, got {device!r}")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError("device 'cuda' was requested but CUDA is not available")
+    return device

@@ -1,0 +1,297 @@
+"""C_n-steerable convolutions on plain tensors: the only module of ``etn`` that imports e2cnn.
+
+e2cnn is used for one thing only: to compute the steerable kernel bases (the
+analytic solutions of the constraint K(g x) = rho_out(g) K(x) rho_in(g)^-1,
+sampled on the pixel grid). Everything else (weights, filter expansion, the
+convolution, pooling, upsampling) is plain PyTorch, for three reasons:
+
+* speed of construction: e2cnn's ``R2Conv`` builds string ids and attribute
+  dicts for every basis element of every pair of fields (millions for a U-Net),
+  which is what made the original implementation take minutes to start. Here a
+  layer's fields are all of one kind, so one sampled block basis per
+  (group order, input kind, output kind, kernel size) describes the whole layer;
+  it is computed once per process (``functools.lru_cache``) and shared, as one
+  tensor, by every layer that uses it.
+* small checkpoints: the shared basis is a *non-persistent* buffer, so
+  ``state_dict()`` holds only the learnable coefficients and biases.
+* modules take and return ordinary ``torch.Tensor`` s.
+
+Field kinds (named once, here)
+------------------------------
+``TRIVIAL``  rho_0, 1 channel per field (scalars, e.g. RGB-D input, logits).
+``REGULAR``  rho_reg of C_n, n channels per field; a counter-clockwise rotation
+             by 2*pi/n (as displayed, row 0 at the top, i.e. ``torch.rot90(x, 1,
+             dims=(-2, -1))``) rolls the n channels of each field by +1
+             (``torch.roll(y, 1, dim)``), measured in ``tests/nn``.
+``QUOTIENT`` rho_quot of C_n / C_2, n/2 channels per field (period-pi signals,
+             e.g. bilateral-symmetric gripper angles); the same rotation rolls
+             the n/2 channels of a field by +1.
+
+A tensor with F fields of kind k has F * field_size(k, n) channels, fields
+contiguous (channel = field * size + index within the field).
+
+Equivariance on the pixel grid is exact for rotations that map the grid to
+itself (multiples of 90 degrees that lie in C_n) and approximate otherwise.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import warnings
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+TRIVIAL = "trivial"
+REGULAR = "regular"
+QUOTIENT = "quotient"
+KINDS = (TRIVIAL, REGULAR, QUOTIENT)
+
+__all__ = [
+    "TRIVIAL",
+    "REGULAR",
+    "QUOTIENT",
+    "field_size",
+    "EquivariantConv",
+    "ResidualBlock",
+    "max_pool",
+    "upsample",
+    "learnable_state_dict",
+    "count_parameters",
+]
+
+
+def field_size(kind: str, n: int) -> int:
+    """Number of channels of one field of ``kind`` for the group C_n."""
+    if kind == TRIVIAL:
+        return 1
+    if kind == REGULAR:
+        return n
+    if kind == QUOTIENT:
+        if n % 2:
+            raise ValueError(f"the quotient C_n/C_2 needs an even n, got n={n}")
+        return n // 2
+    raise ValueError(f"unknown field kind {kind!r}; expected one of {KINDS}")
+
+
+@functools.lru_cache(maxsize=None)
+def _gspace(n: int):
+    from e2cnn import gspaces  # imported lazily: only basis construction needs it
+
+    return gspaces.Rot2dOnR2(n)
+
+
+def _representation(n: int, kind: str):
+    g = _gspace(n)
+    if kind == TRIVIAL:
+        return g.trivial_repr
+    if kind == REGULAR:
+        return g.regular_repr
+    field_size(kind, n)  # validates
+    return g.quotient_repr(2)
+
+
+@functools.lru_cache(maxsize=None)
+def _block_basis(n: int, in_kind: str, out_kind: str, kernel_size: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Sampled steerable basis for one (input field, output field) block, and its He factors.
+
+    Returns
+    -------
+    basis: float32 (b, o, i, k, k); b basis kernels mapping one input field (i channels)
+        to one output field (o channels), e2cnn's default rings/bandlimit, normalised by e2cnn.
+    he: float32 (b,); e2cnn's generalized He init for this block *per input field*:
+        the std of coefficient j in a layer with F_in input fields is he[j] / sqrt(F_in)
+        (same formula as ``e2cnn.nn.init.generalized_he_init``, vectorised).
+    """
+    from e2cnn.nn.modules.r2_conv.basisexpansion_singleblock import SingleBlockBasisExpansion
+    from e2cnn.nn.modules.r2_conv.r2convolution import compute_basis_params
+
+    grid, basis_filter, rings, sigma, max_freq = compute_basis_params(kernel_size)
+    g = _gspace(n)
+    kernel_basis = g.build_kernel_basis(
+        _representation(n, in_kind),
+        _representation(n, out_kind),
+        sigma=sigma,
+        rings=rings,
+        maximum_frequency=max_freq,
+        maximum_offset=None,
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # e2cnn's uint8-mask deprecation warning
+        block = SingleBlockBasisExpansion(kernel_basis, grid, basis_filter)
+    # e2cnn samples point s = row * k + col (row 0 at the top, y up), so a plain
+    # reshape gives conv2d's (row, col) layout.
+    sampled = block.sampled_basis.detach().to(torch.float32)  # (b, o, i, k*k)
+    b, o, i, _ = sampled.shape
+    basis = sampled.reshape(b, o, i, kernel_size, kernel_size).contiguous()
+
+    # generalized He init: std = 1 / sqrt(#distinct input irreps feeding the output irrep
+    #                                     * #basis elements from that input irrep to it)
+    attrs = block.attributes
+    names_per_out: dict[int, set] = {}
+    count: dict[tuple, int] = {}
+    for a in attrs:
+        names_per_out.setdefault(a["out_irrep_idx"], set()).add(a["in_irrep"])
+        key = (a["in_irrep"], a["out_irrep_idx"])
+        count[key] = count.get(key, 0) + 1
+    he = torch.tensor(
+        [1.0 / math.sqrt(len(names_per_out[a["out_irrep_idx"]]) * count[(a["in_irrep"], a["out_irrep_idx"])]) for a in attrs],
+        dtype=torch.float32,
+    )
+    return basis, he
+
+
+class EquivariantConv(nn.Module):
+    """C_n-steerable convolution between fields of one kind each, on plain tensors.
+
+    Parameters
+    ----------
+    n: group order of C_n.
+    in_kind, out_kind: ``TRIVIAL`` / ``REGULAR`` / ``QUOTIENT``.
+    in_fields, out_fields: number of fields.
+    kernel_size: odd; padding is ``kernel_size // 2`` (zeros), so stride 1 keeps H, W.
+    stride: 1, or 2 on odd-sized inputs (samples the even positions, which a rotation
+        of an odd-sized map permutes among themselves, so equivariance stays exact).
+    bias: one bias per output field, shared by its channels (the only equivariant choice).
+
+    forward: x (B, in_fields * |in_kind|, H, W) -> (B, out_fields * |out_kind|, H', W').
+
+    Learnable parameters: ``weight`` (out_fields, in_fields, b) coefficients of the b
+    basis kernels of each field pair, ``bias`` (out_fields,). The sampled basis is a
+    shared, non-persistent buffer (not in ``state_dict``).
+    """
+
+    def __init__(
+        self,
+        n: int,
+        in_kind: str,
+        in_fields: int,
+        out_kind: str,
+        out_fields: int,
+        kernel_size: int = 3,
+        stride: int = 1,
+        bias: bool = True,
+    ):
+        super().__init__()
+        if kernel_size % 2 != 1:
+            raise ValueError(f"kernel_size must be odd for exact equivariance, got {kernel_size}")
+        if in_fields < 1 or out_fields < 1:
+            raise ValueError("in_fields and out_fields must be positive")
+        self.n, self.in_kind, self.out_kind = n, in_kind, out_kind
+        self.in_fields, self.out_fields = in_fields, out_fields
+        self.kernel_size, self.stride = kernel_size, stride
+        self.in_size, self.out_size = field_size(in_kind, n), field_size(out_kind, n)
+        self.in_channels = in_fields * self.in_size
+        self.out_channels = out_fields * self.out_size
+
+        basis, he = _block_basis(n, in_kind, out_kind, kernel_size)
+        # Shared across layers (same storage); the tensor is a constant, never written.
+        self.register_buffer("basis", basis, persistent=False)
+        std = (he / math.sqrt(in_fields)).expand(out_fields, in_fields, -1)
+        self.weight = nn.Parameter(torch.randn(out_fields, in_fields, basis.shape[0]) * std)
+        self.bias = nn.Parameter(torch.zeros(out_fields)) if bias else None
+
+    def filter(self) -> torch.Tensor:
+        """The expanded conv2d filter, (out_channels, in_channels, k, k)."""
+        # (F_out, F_in, b) x (b, o, i, k, k) -> (F_out, o, F_in, i, k, k)
+        w = torch.einsum("fgb,boikl->fogikl", self.weight, self.basis.to(self.weight.dtype))
+        k = self.kernel_size
+        return w.reshape(self.out_channels, self.in_channels, k, k)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.shape[1] != self.in_channels:
+            raise ValueError(f"expected {self.in_channels} input channels, got {x.shape[1]}")
+        if self.stride != 1 and (x.shape[-2] % 2 == 0 or x.shape[-1] % 2 == 0):
+            raise ValueError("strided equivariant convs need odd spatial sizes (exact symmetry)")
+        bias = None
+        if self.bias is not None:
+            bias = self.bias.repeat_interleave(self.out_size)
+        return F.conv2d(x, self.filter(), bias, stride=self.stride, padding=self.kernel_size // 2)
+
+    def extra_repr(self) -> str:
+        return (
+            f"C{self.n}: {self.in_fields}x{self.in_kind} -> {self.out_fields}x{self.out_kind}, "
+            f"k={self.kernel_size}, stride={self.stride}, basis={self.basis.shape[0]}"
+        )
+
+
+class ResidualBlock(nn.Module):
+    """relu(conv2(relu(conv1(x))) + skip(x)), all fields of one ``kind``.
+
+    x (B, in_fields * |kind|, H, W) -> (B, out_fields * |kind|, H, W). ``skip`` is the
+    identity when in_fields == out_fields, else an equivariant 1x1 conv. ReLU acts
+    pointwise on channels, which commutes with the channel permutations of regular and
+    quotient fields, hence is equivariant.
+    """
+
+    def __init__(self, n: int, in_fields: int, out_fields: int, kind: str = REGULAR, kernel_size: int = 3):
+        super().__init__()
+        self.conv1 = EquivariantConv(n, kind, in_fields, kind, out_fields, kernel_size)
+        self.conv2 = EquivariantConv(n, kind, out_fields, kind, out_fields, kernel_size)
+        self.skip = (
+            nn.Identity() if in_fields == out_fields else EquivariantConv(n, kind, in_fields, kind, out_fields, 1)
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = self.conv2(F.relu(self.conv1(x)))
+        return F.relu(y + self.skip(x))
+
+
+def _pool_axis(size: int) -> tuple[int, int]:
+    # even: 2-wide windows tile the axis, and a rotation maps that tiling to itself;
+    # odd (2m+1): 3-wide windows at the even positions 0, 2, ..., 2m, a set a rotation
+    # (i -> 2m - i) maps to itself. Both give exact rotation equivariance.
+    return (2, 0) if size % 2 == 0 else (3, 1)
+
+
+def max_pool(x: torch.Tensor) -> torch.Tensor:
+    """Equivariant 2x max-pooling, (B, C, H, W) -> (B, C, ceil(H/2), ceil(W/2)).
+
+    Pointwise over channels (so valid for any field kind). Even axes: window 2, stride 2;
+    odd axes 2m+1: window 3, stride 2, padding 1 -> m+1 (see ``_pool_axis``).
+    """
+    (kh, ph), (kw, pw) = _pool_axis(x.shape[-2]), _pool_axis(x.shape[-1])
+    return F.max_pool2d(x, kernel_size=(kh, kw), stride=2, padding=(ph, pw))
+
+
+def _upsample_axis_mode(coarse: int, fine: int) -> bool:
+    """align_corners flag that inverts ``max_pool``'s geometry on one axis."""
+    if fine == 2 * coarse:
+        return False  # coarse pixel i covers fine pixels 2i, 2i+1 (pixel-centre geometry)
+    if fine == 2 * coarse - 1:
+        return True  # coarse pixel i sits on fine pixel 2i (end points coincide)
+    raise ValueError(f"cannot upsample {coarse} -> {fine}; expected 2*{coarse} or 2*{coarse}-1")
+
+
+def upsample(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """Bilinear 2x upsampling to ``size`` (the size before the matching ``max_pool``).
+
+    (B, C, h, w) -> (B, C, *size). Bilinear interpolation commutes with 90-degree grid
+    rotations and is pointwise over channels, so it is equivariant for every field kind.
+    """
+    ah = _upsample_axis_mode(x.shape[-2], size[0])
+    aw = _upsample_axis_mode(x.shape[-1], size[1])
+    if ah == aw:
+        return F.interpolate(x, size=tuple(size), mode="bilinear", align_corners=ah)
+    # mixed parity: bilinear is separable, do the axes one after the other
+    b, c, h, w = x.shape
+    x = F.interpolate(x.reshape(b, c * h, w), size=size[1], mode="linear", align_corners=aw)
+    x = x.reshape(b, c, h, size[1]).transpose(-1, -2).reshape(b, c * size[1], h)
+    x = F.interpolate(x, size=size[0], mode="linear", align_corners=ah)
+    return x.reshape(b, c, size[1], size[0]).transpose(-1, -2).contiguous()
+
+
+def learnable_state_dict(module: nn.Module) -> dict[str, torch.Tensor]:
+    """Only the learnable parameters, detached (what a checkpoint needs).
+
+    ``module.state_dict()`` is already this small for the modules of this package
+    (bases are non-persistent); this helper also drops any persistent buffers.
+    """
+    return {name: p.detach() for name, p in module.named_parameters()}
+
+
+def count_parameters(module: nn.Module) -> int:
+    """Number of learnable scalars."""
+    return sum(p.numel() for p in module.parameters() if p.requires_grad)

@@ -1,0 +1,90 @@
+"""Image-frame rotations of feature maps about their centre, and the lifting operator R_n.
+
+Convention: a positive angle rotates the content counter-clockwise *as displayed*
+(row 0 at the top, column 0 at the left), so ``rotate(x, k * pi / 2)`` equals
+``torch.rot90(x, k, dims=(-2, -1))`` for square maps (to float rounding; tested).
+The rotation centre is the map's centre, ((H - 1) / 2, (W - 1) / 2) in pixel
+indices: the centre pixel of an odd-sized map, a pixel corner of an even-sized
+one. Values are bilinearly interpolated; samples from outside the map are 0.
+The output keeps the input's shape (for non-square maps and 90 degrees this is
+*not* ``rot90``, whose output is transposed in shape).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+
+__all__ = ["rotate", "lift"]
+
+
+def _cos_sin(angles: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    a = angles.to(torch.float64)
+    c, s = torch.cos(a), torch.sin(a)
+    # Snap the exact values of multiples of pi/2 (cos(pi/2) is 6e-17 in float64)
+    # so quarter turns sample exactly on pixel centres.
+    c = torch.where(c.abs() < 1e-12, torch.zeros_like(c), c)
+    s = torch.where(s.abs() < 1e-12, torch.zeros_like(s), s)
+    c = torch.where((c.abs() - 1).abs() < 1e-12, c.sign(), c)
+    s = torch.where((s.abs() - 1).abs() < 1e-12, s.sign(), s)
+    return c, s
+
+
+def _grid(angles: torch.Tensor, h: int, w: int, dtype: torch.dtype, device) -> torch.Tensor:
+    """Sampling grid (N, h, w, 2) for ``F.grid_sample(align_corners=False)``.
+
+    Output pixel (i, j) has displayed coordinates x = j - cx (right), y = cy - i (up).
+    A counter-clockwise rotation by a moves content from p to R(a) p, so the output
+    at p reads the input at R(-a) p.
+    """
+    c, s = _cos_sin(angles)
+    c, s = c.to(device)[:, None, None], s.to(device)[:, None, None]
+    cy, cx = (h - 1) / 2.0, (w - 1) / 2.0
+    i = torch.arange(h, dtype=torch.float64, device=device)[None, :, None]
+    j = torch.arange(w, dtype=torch.float64, device=device)[None, None, :]
+    x, y = j - cx, cy - i
+    xs = c * x + s * y  # R(-a) = [[c, s], [-s, c]]
+    ys = -s * x + c * y
+    col, row = xs + cx, cy - ys
+    # normalised coordinates of pixel centres for align_corners=False
+    gx = (2.0 * col + 1.0) / w - 1.0
+    gy = (2.0 * row + 1.0) / h - 1.0
+    return torch.stack((gx, gy), dim=-1).to(dtype)
+
+
+def rotate(x: torch.Tensor, angle) -> torch.Tensor:
+    """Rotate maps counter-clockwise (as displayed) about their centre.
+
+    x: (B, C, H, W) float. angle: a float (radians, the same for the batch) or a
+    (B,) tensor (one angle per sample). Returns (B, C, H, W); zeros where the source
+    falls outside the map. Differentiable with respect to x.
+    """
+    if x.dim() != 4:
+        raise ValueError(f"expected (B, C, H, W), got {tuple(x.shape)}")
+    b, _, h, w = x.shape
+    angles = torch.as_tensor(angle, dtype=torch.float64)
+    if angles.dim() == 0:
+        angles = angles.expand(b)
+    if angles.shape != (b,):
+        raise ValueError(f"angle must be a scalar or shape ({b},), got {tuple(angles.shape)}")
+    grid = _grid(angles, h, w, x.dtype, x.device)
+    return F.grid_sample(x, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+
+
+def lift(x: torch.Tensor, n: int) -> torch.Tensor:
+    """The lifting operator R_n: all n rotations by 2*pi*i/n, i = 0..n-1.
+
+    x: (B, C, H, W) -> (B, n, C, H, W) with out[:, i] = rotate(x, 2*pi*i/n).
+    One ``grid_sample`` call over the B*n copies (the sampling grids are shared).
+    """
+    if x.dim() != 4:
+        raise ValueError(f"expected (B, C, H, W), got {tuple(x.shape)}")
+    b, c, h, w = x.shape
+    angles = torch.arange(n, dtype=torch.float64) * (2.0 * math.pi / n)
+    grid = _grid(angles, h, w, x.dtype, x.device)  # (n, H, W, 2)
+    # Fold the batch into channels so that one grid per rotation serves every sample.
+    xs = x.reshape(1, b * c, h, w).expand(n, b * c, h, w)
+    out = F.grid_sample(xs, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    return out.reshape(n, b, c, h, w).transpose(0, 1)

@@ -1,0 +1,34 @@
+"""Plots of learning curves (the paper's "faster convergence" figure)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from etn.evaluate import eval_curve
+
+
+def plot_curves(runs: list[str | Path], out: str | Path) -> int:
+    """Mean test reward vs SGD steps, one line per run; returns the number of points drawn."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
+    points = 0
+    for run in runs:
+        curve = eval_curve(run)
+        if not curve:
+            raise ValueError(f"{run} has no evaluations in metrics.jsonl (train with --eval-every)")
+        steps, rewards = zip(*curve)
+        ax.plot(steps, [100 * r for r in rewards], marker="o", label=Path(run).name)
+        points += len(curve)
+    ax.set_xlabel("SGD steps")
+    ax.set_ylabel("success rate (mean reward, %)")
+    ax.set_ylim(-2, 102)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return points

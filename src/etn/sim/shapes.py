@@ -1,0 +1,172 @@
+"""Procedural task shapes: blocks, the L block and its fixture, bowls, the stand, markers.
+
+Every shape is a list of :class:`~etn.sim.objects.Box` / ``Cylinder`` parts built
+with :func:`~etn.sim.objects.make_body`. A ``*_parts`` function returns the parts
+and a function of the same name without the suffix builds the body and returns
+its id. Positions ``xy`` rest the body's lowest part on the table.
+
+Frames. ``world.pose(id)`` reports the body's centre-of-mass frame (PyBullet's
+base inertial frame), which ``make_body`` puts at the parts' volume centroid.
+Every *movable* shape here is laid out with its centroid at the body origin, so
+its reported pose is the pose it was built at. Fixed shapes (fixtures, bowls,
+stands, markers) never move; tasks keep their target poses analytically.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from etn.sim.objects import Box, Cylinder, make_body
+
+#: Named rgba colours (the Tableau-10 palette that Ravens' tasks use).
+COLORS = {
+    "blue": (78, 121, 167),
+    "red": (255, 87, 89),
+    "green": (89, 169, 79),
+    "orange": (242, 142, 43),
+    "yellow": (237, 201, 72),
+    "purple": (176, 122, 161),
+    "pink": (255, 157, 167),
+    "cyan": (118, 183, 178),
+    "brown": (156, 117, 95),
+    "gray": (186, 176, 172),
+}
+COLORS = {k: tuple(c / 255.0 for c in v) + (1.0,) for k, v in COLORS.items()}
+
+#: Edge of the standard cube (m).
+BLOCK_SIZE = 0.04
+#: L block: outer extent, arm width and height (m).
+ELL_EXTENT, ELL_ARM, ELL_HEIGHT = 0.1, 0.04, 0.04
+#: Fixture: gap between the block and the slot's walls on each side, wall thickness (m).
+FIXTURE_CLEARANCE, FIXTURE_WALL = 0.004, 0.01
+#: Bowl: outer diameter, wall height, wall and floor thickness (m).
+BOWL_DIAMETER, BOWL_HEIGHT, BOWL_WALL, BOWL_FLOOR = 0.12, 0.03, 0.006, 0.004
+#: Pyramid stand: x, y, z extent (m).
+STAND_SIZE = (0.05, 0.15, 0.005)
+
+
+def rgba(color) -> tuple[float, float, float, float]:
+    """A colour name from :data:`COLORS` or an rgba tuple."""
+    return COLORS[color] if isinstance(color, str) else tuple(color)
+
+
+# ------------------------------------------------------------------ blocks
+def block(world, xy, yaw: float = 0.0, color="red", size: float = BLOCK_SIZE,
+          mass: float = 0.1) -> int:
+    """A movable cube of edge ``size`` (m)."""
+    parts = [Box((size / 2,) * 3)]
+    return make_body(world, parts, xy, yaw=yaw, mass=mass, color=rgba(color))
+
+
+def box(world, xy, size, yaw: float = 0.0, color="brown", mass: float = 0.1) -> int:
+    """A movable box of full extents ``size`` = (sx, sy, sz) (m)."""
+    parts = [Box(tuple(float(s) / 2 for s in size))]
+    return make_body(world, parts, xy, yaw=yaw, mass=mass, color=rgba(color))
+
+
+# --------------------------------------------------------------- L block
+def _ell_rects(extent: float, arm: float, grow: float = 0.0) -> list[tuple[float, float, float, float]]:
+    """The L as two rectangles (x0, x1, y0, y1) with its inner corner at the origin's
+    lower-left, grown by ``grow`` on every side: one arm along +x, one along +y."""
+    g = grow
+    return [(-g, extent + g, -g, arm + g), (-g, arm + g, arm + g, extent + g)]
+
+
+def _ell_centroid(extent: float, arm: float) -> np.ndarray:
+    rects = _ell_rects(extent, arm)
+    areas = np.array([(x1 - x0) * (y1 - y0) for x0, x1, y0, y1 in rects])
+    centres = np.array([((x0 + x1) / 2, (y0 + y1) / 2) for x0, x1, y0, y1 in rects])
+    return (centres * areas[:, None]).sum(0) / areas.sum()
+
+
+def _rect_parts(rects, height: float, origin) -> list[Box]:
+    ox, oy = origin
+    return [Box(((x1 - x0) / 2, (y1 - y0) / 2, height / 2),
+                ((x0 + x1) / 2 - ox, (y0 + y1) / 2 - oy, height / 2)) for x0, x1, y0, y1 in rects]
+
+
+def ell_parts(extent: float = ELL_EXTENT, arm: float = ELL_ARM, height: float = ELL_HEIGHT) -> list[Box]:
+    """An L of ``extent`` x ``extent`` with arms ``arm`` wide, centred on its centroid."""
+    return _rect_parts(_ell_rects(extent, arm), height, _ell_centroid(extent, arm))
+
+
+def ell_block(world, xy, yaw: float = 0.0, color="red", mass: float = 0.1) -> int:
+    """The block-insertion L block (0.1 x 0.1 x 0.04 m), origin at its centroid."""
+    return make_body(world, ell_parts(), xy, yaw=yaw, mass=mass, color=rgba(color))
+
+
+def ell_fixture_parts(extent: float = ELL_EXTENT, arm: float = ELL_ARM, height: float = ELL_HEIGHT,
+                      clearance: float = FIXTURE_CLEARANCE, wall: float = FIXTURE_WALL) -> list[Box]:
+    """Walls around an L-shaped slot that fits :func:`ell_parts` with ``clearance``.
+
+    The slot has no floor (the block rests on the table). The body frame is the
+    block's: a block at the fixture's pose sits exactly centred in the slot.
+    """
+    e, t, a, w = clearance, wall, extent, arm
+    rects = [
+        (-e - t, a + e + t, -e - t, -e),            # along the outside of the x arm
+        (-e - t, -e, -e, a + e + t),                # along the outside of the y arm
+        (a + e, a + e + t, -e, w + e),              # end of the x arm
+        (w + e, a + e + t, w + e, w + e + t),       # inside of the x arm
+        (w + e, w + e + t, w + e + t, a + e + t),   # inside of the y arm
+        (-e, w + e, a + e, a + e + t),              # end of the y arm
+    ]
+    return _rect_parts(rects, height, _ell_centroid(extent, arm))
+
+
+def ell_fixture(world, xy, yaw: float = 0.0, color="brown") -> int:
+    """The fixed L slot of block-insertion; see :func:`ell_fixture_parts`."""
+    return make_body(world, ell_fixture_parts(), xy, yaw=yaw, color=rgba(color), fixed=True)
+
+
+# ------------------------------------------------------------------- bowl
+def bowl_parts(diameter: float = BOWL_DIAMETER, height: float = BOWL_HEIGHT, wall: float = BOWL_WALL,
+               floor: float = BOWL_FLOOR, segments: int = 16) -> list:
+    """A round bowl: a thin floor disc and a ring of ``segments`` wall boxes."""
+    r_mid = diameter / 2 - wall / 2
+    # Each segment covers its arc plus a little, so the ring has no gaps.
+    half_len = r_mid * math.tan(math.pi / segments) + wall / 2
+    parts = [Cylinder(diameter / 2, floor, (0.0, 0.0, floor / 2))]
+    for k in range(segments):
+        phi = 2 * math.pi * k / segments
+        parts.append(Box((wall / 2, half_len, height / 2),
+                         (r_mid * math.cos(phi), r_mid * math.sin(phi), height / 2), yaw=phi))
+    return parts
+
+
+def bowl(world, xy, yaw: float = 0.0, color="green", fixed: bool = True, mass: float = 0.1) -> int:
+    """A bowl of outer diameter 12 cm; ``fixed`` for goal bowls, movable for distractors."""
+    return make_body(world, bowl_parts(), xy, yaw=yaw, mass=mass, color=rgba(color), fixed=fixed)
+
+
+# ------------------------------------------------------------------ stand
+def stand(world, xy, yaw: float = 0.0, color="gray") -> int:
+    """The fixed stack-block-pyramid stand, 0.05 x 0.15 x 0.005 m."""
+    parts = [Box(tuple(s / 2 for s in STAND_SIZE))]
+    return make_body(world, parts, xy, yaw=yaw, color=rgba(color), fixed=True)
+
+
+# ----------------------------------------------------------------- marker
+def corner_marker_parts(box_size, bar: float = 0.005, length: float = 0.025,
+                        thickness: float = 0.001) -> list[Box]:
+    """A flat L hugging the (+x, +y) corner of a box of ``box_size`` centred at the origin.
+
+    Two bars ``bar`` wide run ``length`` along the box's +y and +x edges, just
+    outside them, meeting at the corner.
+    """
+    hx, hy = box_size[0] / 2, box_size[1] / 2
+    z = thickness / 2
+    along_x = Box(((length + bar) / 2, bar / 2, z), (hx - length / 2 + bar / 2, hy + bar / 2, z))
+    along_y = Box((bar / 2, (length + bar) / 2, z), (hx + bar / 2, hy - length / 2 + bar / 2, z))
+    return [along_x, along_y]
+
+
+def corner_marker(world, xy, box_size, yaw: float = 0.0, color="green") -> int:
+    """The align-box-corner marker: visual only (no collision), static.
+
+    Its body frame is the pose a box of ``box_size`` has when aligned with it.
+    """
+    return make_body(world, corner_marker_parts(box_size), (xy[0], xy[1], 0.0), yaw=yaw,
+                     color=rgba(color), collision=False)

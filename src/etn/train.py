@@ -1,0 +1,170 @@
+"""The training loop: demonstrations -> agent, with checkpoints, resume, logging and evaluation.
+
+Read top to bottom: set up (config, data, agent, optimiser), resume from the
+last checkpoint if the run folder has one, then loop over SGD steps. Each step
+draws a batch of augmented samples, computes the pick / angle / place
+cross-entropies and takes an Adam step. Every ``save_every`` steps a checkpoint
+is written atomically; every ``eval_every`` steps the policy is rolled out on
+test seeds and the score is logged, so the learning curve is recorded.
+
+Run folder layout::
+
+    RUN/config.json              the TrainConfig (JSON)
+    RUN/ckpt-0001000.safetensors parameters + optimiser + RNG state at step 1000
+    RUN/metrics.jsonl            one JSON object per logged step / evaluation
+    RUN/events.out.tfevents.*    TensorBoard
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from etn.agents.registry import build_agent
+from etn.checkpoint import list_checkpoints, load_checkpoint, save_checkpoint, checkpoint_name
+from etn.config import TrainConfig, resolve_device
+from etn.data.dataset import DemoDataset
+from etn.models.preprocess import preprocess
+
+
+def make_labels(batch: dict, coder, device: str) -> dict[str, torch.Tensor]:
+    """Pixel and angle-bin labels of a batch (see ``etn.agents.actions``)."""
+    pick_theta = batch["pick_theta"].tolist()
+    place_theta = batch["place_theta"].tolist()
+    place_bin = [coder.place_bin(a, b) for a, b in zip(pick_theta, place_theta)]
+    pick_bin = [coder.pick_bin(a) for a in pick_theta]
+    return {
+        "pick_uv": batch["pick_uv"].to(device),
+        "place_uv": batch["place_uv"].to(device),
+        "place_bin": torch.tensor(place_bin, dtype=torch.long, device=device),
+        "pick_bin": torch.tensor(pick_bin, dtype=torch.long, device=device),
+    }
+
+
+def _append_jsonl(path: Path, record: dict) -> None:
+    with open(path, "a") as f:
+        f.write(json.dumps(record) + "\n")
+        f.flush()
+
+
+def _task_uses_gripper(task: str) -> bool:
+    from etn.tasks.registry import make_task
+
+    return make_task(task).effector == "gripper"
+
+
+def train(config: TrainConfig, progress: bool = True) -> dict:
+    """Train (or resume) the run described by ``config``; returns a summary dict."""
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    config.gripper = _task_uses_gripper(config.task)
+    config_path = out / "config.json"
+    if config_path.exists():
+        saved = TrainConfig.load(config_path)
+        diff = saved.differences(config)
+        if diff:
+            raise ValueError(
+                f"{out} holds a different run (differs in: {', '.join(diff)}); use another --out"
+            )
+    config.save(config_path)
+
+    device = resolve_device(config.device)
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    dataset = DemoDataset(config.data, config.demos, augment=config.augment)
+    if dataset.metadata.get("task") not in (None, config.task):
+        raise ValueError(f"{config.data} holds {dataset.metadata.get('task')} demos, not {config.task}")
+    agent, coder = build_agent(config)
+    agent.to(device)
+    optimizer = torch.optim.Adam(agent.parameters(), lr=config.lr)
+
+    start = 0
+    checkpoints = list_checkpoints(out)
+    if checkpoints:
+        step0, path = checkpoints[-1]
+        meta = load_checkpoint(path, agent, optimizer, rng)
+        start = meta["step"]
+        if start != step0:
+            raise ValueError(f"{path} says step {start}, its name says {step0}")
+        _truncate_metrics(out / "metrics.jsonl", start)
+
+    save_every = config.save_every or (config.eval_every or max(1, min(1000, config.steps // 5)))
+    writer = _tensorboard(out)
+    metrics_path = out / "metrics.jsonl"
+    bar = tqdm(total=config.steps, initial=start, disable=not progress, desc="train", unit="step", dynamic_ncols=True)
+    agent.train()
+    last_loss = float("nan")
+    t0 = time.perf_counter()
+    for step in range(start + 1, config.steps + 1):
+        batch = dataset.batch(config.batch_size, rng)
+        obs = preprocess(batch["color"], batch["depth"]).to(device)
+        labels = make_labels(batch, coder, device)
+        loss, metrics = agent.loss(obs, labels)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        last_loss = float(loss.detach())
+        bar.update(1)
+        bar.set_postfix(loss=f"{last_loss:.3f}")
+        if step % 10 == 0 or step == config.steps or step == start + 1:
+            record = {"step": step, **{k: float(v) for k, v in metrics.items()}}
+            _append_jsonl(metrics_path, record)
+            if writer:
+                for k, v in record.items():
+                    if k != "step":
+                        writer.add_scalar(k, v, step)
+        if step % save_every == 0 or step == config.steps:
+            save_checkpoint(out / checkpoint_name(step), agent, optimizer, step, config.to_dict(), rng)
+        if config.eval_every and (step % config.eval_every == 0 or step == config.steps):
+            from etn.evaluate import evaluate_agent
+
+            agent.eval()
+            result = evaluate_agent(agent, coder, config.task, config.eval_episodes, device, progress=False)
+            agent.train()
+            record = {"step": step, "eval/mean_reward": result["mean_reward"], "eval/solved": result["solved"]}
+            _append_jsonl(metrics_path, record)
+            if writer:
+                writer.add_scalar("eval/mean_reward", result["mean_reward"], step)
+            bar.write(f"step {step}: eval mean reward {result['mean_reward']:.3f} solved {result['solved']:.2f}")
+    bar.close()
+    if writer:
+        writer.close()
+    elapsed = time.perf_counter() - t0
+    done_steps = config.steps - start
+    return {
+        "steps": config.steps,
+        "resumed_from": start,
+        "loss": last_loss,
+        "seconds": elapsed,
+        "steps_per_s": done_steps / elapsed if elapsed > 0 and done_steps else 0.0,
+        "out": str(out),
+    }
+
+
+def _truncate_metrics(path: Path, step: int) -> None:
+    """Drop records logged after ``step`` by a run that was killed before its next checkpoint."""
+    if not path.exists():
+        return
+    from etn.checkpoint import atomic_write_text
+
+    kept = []
+    for line in path.read_text().splitlines():
+        try:
+            if json.loads(line).get("step", 0) <= step:
+                kept.append(line)
+        except json.JSONDecodeError:  # a line cut by the kill
+            continue
+    atomic_write_text(path, "".join(k + "\n" for k in kept))
+
+
+def _tensorboard(out: Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:  # pragma: no cover - tensorboard is a dependency
+        return None
+    return SummaryWriter(log_dir=str(out))

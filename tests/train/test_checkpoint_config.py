@@ -1,0 +1,73 @@
+"""Checkpoints restore parameters, optimiser and RNG state exactly; configs round-trip."""
+
+import numpy as np
+import pytest
+import torch
+
+from etn.checkpoint import CheckpointError, list_checkpoints, load_checkpoint, save_checkpoint
+from etn.config import TrainConfig
+
+
+def _model_and_opt(seed=0):
+    torch.manual_seed(seed)
+    model = torch.nn.Sequential(torch.nn.Linear(4, 8), torch.nn.ReLU(), torch.nn.Linear(8, 2))
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    return model, opt
+
+
+def _train_steps(model, opt, n, rng):
+    for _ in range(n):
+        x = torch.from_numpy(rng.normal(size=(3, 4)).astype(np.float32)) + torch.randn(3, 4)
+        loss = model(x).pow(2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+
+def test_resume_from_checkpoint_matches_uninterrupted_run(tmp_path):
+    # uninterrupted: 6 steps
+    m1, o1 = _model_and_opt()
+    rng1 = np.random.default_rng(1)
+    _train_steps(m1, o1, 6, rng1)
+    # interrupted after 3, restored into fresh objects, 3 more
+    m2, o2 = _model_and_opt()
+    rng2 = np.random.default_rng(1)
+    _train_steps(m2, o2, 3, rng2)
+    save_checkpoint(tmp_path / "ckpt-0000003.safetensors", m2, o2, 3, {"a": 1}, rng2)
+    m3, o3 = _model_and_opt(seed=123)
+    rng3 = np.random.default_rng(999)
+    meta = load_checkpoint(tmp_path / "ckpt-0000003.safetensors", m3, o3, rng3)
+    assert meta["step"] == 3 and meta["config"] == {"a": 1}
+    _train_steps(m3, o3, 3, rng3)
+    for a, b in zip(m1.parameters(), m3.parameters()):
+        assert torch.equal(a, b)
+    assert [s for s, _ in list_checkpoints(tmp_path)] == [3]
+
+
+def test_corrupt_checkpoint_names_the_file(tmp_path):
+    bad = tmp_path / "ckpt-0000001.safetensors"
+    bad.write_bytes(b"not a checkpoint at all")
+    m, o = _model_and_opt()
+    with pytest.raises(CheckpointError, match="ckpt-0000001"):
+        load_checkpoint(bad, m, o)
+
+
+def test_checkpoint_of_other_model_is_a_clear_error(tmp_path):
+    m, o = _model_and_opt()
+    save_checkpoint(tmp_path / "ckpt-0000001.safetensors", m, o, 1, {})
+    other = torch.nn.Linear(3, 3)
+    with pytest.raises(CheckpointError, match="does not match"):
+        load_checkpoint(tmp_path / "ckpt-0000001.safetensors", other)
+
+
+def test_config_round_trip_and_differences(tmp_path):
+    c = TrainConfig(task="block-insertion", data="d", out="o", demos=10, steps=50, batch_size=4)
+    c.save(tmp_path / "config.json")
+    d = TrainConfig.load(tmp_path / "config.json")
+    assert d == c
+    d.steps = 100  # more steps may be asked for when resuming
+    assert c.differences(d) == []
+    d.demos = 1
+    assert c.differences(d) == ["demos"]
+    with pytest.raises(ValueError, match="unknown config fields: bogus"):
+        TrainConfig.from_dict({**c.to_dict(), "bogus": 1})
