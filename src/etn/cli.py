@@ -216,6 +216,67 @@ def bench_model(
     _emit(command="bench-model", rows=len(rows))
 
 
+@bench_app.command("learn")
+def bench_learn(
+    tasks: str = typer.Option("block-insertion", help="comma-separated tasks"),
+    demos: str = typer.Option("1,10", help="comma-separated numbers of demonstrations"),
+    agents: str = typer.Option("equivariant,transporter", help="comma-separated agents"),
+    steps: int = typer.Option(200, min=1, help="SGD steps per run"),
+    eval_every: int = typer.Option(50, min=1, help="evaluate every K steps"),
+    eval_episodes: int = typer.Option(100, min=1, help="test episodes per evaluation"),
+    batch_size: int = typer.Option(1, min=1),
+    size: str = typer.Option("lite", help="network size"),
+    root: Path = typer.Option(Path("bench-learn"), help="folder for demos and runs"),
+    seed: int = typer.Option(0),
+    device: str = typer.Option("auto"),
+    workers: int = typer.Option(1, min=1, help="processes for demo generation"),
+) -> None:
+    """Train and evaluate agents side by side on the same data and budget (Table 1 layout)."""
+    from etn.bench.learn import run
+
+    try:
+        cells = run(tasks.split(","), [int(d) for d in demos.split(",")], agents.split(","), steps, eval_every,
+                    eval_episodes, root=root, batch_size=batch_size, size=size, seed=seed, device=device,
+                    workers=workers)
+    except ValueError as err:
+        _fail(str(err))
+    _emit(command="bench-learn", cells=len(cells),
+          **{f"{c.task}/{c.agent}/{c.demos}": round(100 * c.best_reward, 1) for c in cells})
+
+
+@app.command()
+def quickstart(
+    task: str = typer.Argument("block-insertion", help="task name"),
+    root: Path = typer.Option(Path("quickstart"), help="folder for the demos and the run"),
+    demos: int = typer.Option(1, min=1, help="demonstrations to train on"),
+    steps: int = typer.Option(200, min=1, help="SGD steps"),
+    episodes: int = typer.Option(20, min=1, help="test episodes to evaluate on"),
+    agent: str = typer.Option("equivariant", help="agent"),
+) -> None:
+    """The main job: generate demos, train an agent, evaluate it on unseen seeds."""
+    from etn.config import TrainConfig
+    from etn.data.demos import generate
+    from etn.evaluate import evaluate_agent
+    from etn.policy import load_agent
+    from etn.train import train as run_training
+
+    try:
+        data = root / f"{task}-train"
+        generate(task, "train", max(demos, 10), data)
+        run_dir = root / f"{task}-{agent}-{demos}demos"
+        run_training(TrainConfig(task=task, data=str(data), out=str(run_dir), agent=agent, demos=demos,
+                                 steps=steps))
+        agent_net, coder, config, step = load_agent(run_dir)
+        result = evaluate_agent(agent_net, coder, task, episodes, next(agent_net.parameters()).device.type)
+    except ValueError as err:
+        _fail(str(err))
+    typer.echo(f"{task}: {agent} trained on {demos} demo(s) for {steps} steps -> mean reward "
+               f"{100 * result['mean_reward']:.1f}% on {episodes} unseen test seeds "
+               f"({100 * result['solved']:.0f}% solved)")
+    _emit(command="quickstart", task=task, agent=agent, demos=demos, steps=steps, run=str(run_dir),
+          mean_reward=result["mean_reward"], solved=result["solved"])
+
+
 def main() -> None:  # pragma: no cover - console entry point
     app()
 

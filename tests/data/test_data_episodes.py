@@ -109,7 +109,7 @@ def test_mixed_task_or_split_is_an_error(tmp_path):
 
 
 @pytest.mark.parametrize("kind", ["truncated", "random", "other-keys", "txt", "bad-name-npz", "bit-flip",
-                                  "name-seed-mismatch", "duplicate-seed", "folder"])
+                                  "name-seed-mismatch", "duplicate-seed", "folder", "npy"])
 def test_corrupt_and_foreign_files_name_the_file(tmp_path, kind):
     write_dir(tmp_path, [0, 2])
     rng = np.random.default_rng(0)
@@ -126,6 +126,10 @@ def test_corrupt_and_foreign_files_name_the_file(tmp_path, kind):
         bad = tmp_path / episode_filename(2, 4)
         with open(bad, "wb") as f:
             np.savez_compressed(f, images=np.zeros(3), labels=np.ones(2))
+    elif kind == "npy":
+        bad = tmp_path / episode_filename(2, 4)
+        with open(bad, "wb") as f:
+            np.save(f, np.zeros(3))
     elif kind == "txt":
         bad = tmp_path / "notes.txt"
         bad.write_text("hello")

@@ -39,6 +39,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from etn import geometry
 from etn.data.episodes import (
     FORMAT_VERSION,
     LEDGER_NAME,
@@ -51,7 +52,7 @@ from etn.data.episodes import (
     save_episode,
 )
 
-__all__ = ["SPLITS", "SUCCESS_THRESHOLD", "generate", "run_episode", "split_seeds", "format_summary",
+__all__ = ["SPLITS", "SUCCESS_THRESHOLD", "generate", "run_episode", "split_seeds", "format_summary", "resolve_factory",
            "read_ledger"]
 
 #: First seed and seed step of each split (Ravens: train even, test odd).
@@ -95,7 +96,8 @@ def make_demo_env(task: str, split: str):
     return env
 
 
-def _resolve(factory: str | Callable) -> Callable:
+def resolve_factory(factory: str | Callable) -> Callable:
+    """A callable from ``"module:callable"`` (or the callable itself)."""
     if callable(factory):
         return factory
     module, _, name = factory.partition(":")
@@ -112,12 +114,38 @@ def _max_steps(env) -> int:
 
 
 def _renderer(env) -> str:
+    """What drew the observations: ``env.renderer`` (or its task's/world's), else
+    ``etn.sim.camera.RENDERER``, else the camera module and the PyBullet version."""
     inner = getattr(env, "unwrapped", env)
     for obj in (inner, getattr(inner, "task", None), getattr(inner, "world", None)):
         value = getattr(obj, "renderer", None)
         if isinstance(value, str):
             return value
-    return "unknown"
+    try:
+        from etn.sim import camera
+    except ImportError:
+        return "unknown"
+    value = getattr(camera, "RENDERER", None)
+    if isinstance(value, str):
+        return value
+    try:
+        from importlib.metadata import version
+
+        return f"etn.sim.camera/pybullet-{version('pybullet')}"
+    except Exception:
+        return "etn.sim.camera"
+
+
+def _frame(obs) -> tuple[list, float]:
+    """Bounds and pixel size of an observation, as the exact float64 constants of
+    ``etn.geometry`` when they agree to float32 precision (the env reports float32)."""
+    bounds = np.asarray(obs.get("bounds", geometry.BOUNDS), dtype=np.float64)
+    pixel_size = float(obs.get("pixel_size", geometry.PIXEL_SIZE))
+    if bounds.shape == geometry.BOUNDS.shape and np.allclose(bounds, geometry.BOUNDS, rtol=0, atol=1e-6):
+        bounds = geometry.BOUNDS
+    if abs(pixel_size - geometry.PIXEL_SIZE) < 1e-9:
+        pixel_size = geometry.PIXEL_SIZE
+    return bounds.tolist(), float(pixel_size)
 
 
 def run_episode(env, seed: int) -> dict[str, Any]:
@@ -154,6 +182,7 @@ def run_episode(env, seed: int) -> dict[str, Any]:
     colors.append(np.array(obs["color"], dtype=np.uint8, copy=True))
     depths.append(np.array(obs["depth"], dtype=np.float32, copy=True))
     rewards_arr = np.asarray(rewards, dtype=np.float32)
+    bounds, pixel_size = _frame(obs)
     return {
         "seed": seed,
         "color": np.stack(colors),
@@ -167,8 +196,8 @@ def run_episode(env, seed: int) -> dict[str, Any]:
         "truncated": bool(truncated),
         "oracle_gave_up": gave_up,
         "max_steps": max_steps,
-        "bounds": np.asarray(obs.get("bounds"), dtype=np.float64).tolist(),
-        "pixel_size": float(obs.get("pixel_size")),
+        "bounds": bounds,
+        "pixel_size": pixel_size,
         "renderer": _renderer(env),
         "reset_s": t1 - t0,
         "steps_s": t2 - t1,
@@ -196,7 +225,7 @@ def _init_worker(task: str, split: str, factory: str | Callable) -> None:
     # failure is kept and reported by the first episode instead.
     global _WORKER_ENV, _WORKER_INIT_ERROR
     try:
-        _WORKER_ENV = _resolve(factory)(task, split)
+        _WORKER_ENV = resolve_factory(factory)(task, split)
     except Exception as err:
         _WORKER_INIT_ERROR = (f"{type(err).__name__} while making the environment: {err}", traceback.format_exc())
 
@@ -217,7 +246,7 @@ class _InProcess:
     """The 1-worker path: no subprocess, the same interface as the pool."""
 
     def __init__(self, task, split, factory):
-        self.env = _resolve(factory)(task, split)
+        self.env = resolve_factory(factory)(task, split)
 
     def submit(self, seed):
         return seed
@@ -236,8 +265,13 @@ class _InProcess:
 
 class _Pool:
     def __init__(self, task, split, factory, workers):
-        methods = multiprocessing.get_all_start_methods()
-        ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+        if "forkserver" in multiprocessing.get_all_start_methods():
+            # Workers fork from a clean server that has imported the simulator once (no
+            # physics client exists there yet), so they start in a fraction of a spawn's time.
+            ctx = multiprocessing.get_context("forkserver")
+            ctx.set_forkserver_preload(["etn.data.demos", "etn.env"])
+        else:
+            ctx = multiprocessing.get_context("spawn")
         self.pool = ctx.Pool(workers, initializer=_init_worker, initargs=(task, split, factory))
 
     def submit(self, seed):

@@ -307,8 +307,11 @@ def save_episode(path: os.PathLike | str, ep: Episode) -> Path:
 
 def _open_npz(path: Path):
     try:
-        return np.load(path, allow_pickle=False)
-    except FileNotFoundError:
+        npz = np.load(path, allow_pickle=False)
+        if not hasattr(npz, "files"):
+            raise DatasetError(path, "a single .npy array, not an etn episode file (.npz archive)")
+        return npz
+    except (FileNotFoundError, DatasetError):
         raise
     except (zipfile.BadZipFile, ValueError, OSError, EOFError) as err:
         size = path.stat().st_size if path.exists() else 0

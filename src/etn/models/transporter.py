@@ -15,8 +15,9 @@ batch axis gives the action distribution.
   the stack of rotated crops R_n(c) (the crop is rotated *before* psi; the
   equivariant model rotates psi's output instead), scored by cross-correlation:
   (B, 4, H, W), pick_uv (B, 2) -> (B, n_rotations, H, W). Channel ``k`` is the
-  picked object turned by image angle ``+2 pi k / n_rotations``, as in
-  ``EquivariantPlace``.
+  picked object turned by image angle ``+2 pi k / n_rotations``; crop (odd,
+  ``crop_size + 1`` pixels, centred on the pick pixel), padding and scaling are
+  those of ``EquivariantPlace``, so either place model can follow either pick model.
 
 Symmetry (Proposition 1 of the paper): rotating the crop by ``g`` in C_n permutes
 the place channels by ``-g``; rotating the scene does *not* rotate the place map
@@ -33,14 +34,14 @@ import torch.nn as nn
 import torch.nn.functional as F
 from torch.utils.checkpoint import checkpoint
 
+from etn.models.preprocess import crop_around
 from etn.nn.correlation import correlate
 from etn.nn.resnet import HourglassResNet
-from etn.nn.rotate import rotate
+from etn.nn.rotate import lift, rotate
 
-
-def _rotate_many(x: torch.Tensor, angles: Sequence[float]) -> torch.Tensor:
-    """(N, C, H, W) and R angles -> (N, R, C, H, W), entry r = ``rotate(x, angles[r])``."""
-    return torch.stack([rotate(x, float(a)) for a in angles], dim=1)
+#: Pick head init gain: initial pick logits have a std of ~0.03-0.1 (loss ~ln(H W)) and, in a
+#: 25-step single-sample check, learn ~3x faster than with 10x smaller heads.
+PICK_HEAD_GAIN = 2.0
 
 
 def _center_crop(x: torch.Tensor, h: int, w: int) -> torch.Tensor:
@@ -74,7 +75,7 @@ class TransporterPick(nn.Module):
 
     def __init__(self, widths: str | Sequence[int] = "default", in_channels: int = 4):
         super().__init__()
-        self.net = HourglassResNet(in_channels, 1, widths)
+        self.net = HourglassResNet(in_channels, 1, widths, head_gain=PICK_HEAD_GAIN)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """(B, C, H, W) -> (B, H, W)."""
@@ -92,11 +93,13 @@ class TransporterPickRotated(nn.Module):
     The observation is first padded to a square canvas of side >= its diagonal
     (358 for 320 x 160, vs 480 in the authors' code) so no rotation cuts it.
 
-    Memory: the rotated copies go through the net ``chunk_size`` at a time. When
-    gradients are needed and ``checkpoint`` is set, each chunk is recomputed in the
-    backward pass (torch.utils.checkpoint), so only one chunk's activations are
-    alive at once (about +1 forward pass of compute); otherwise all n copies'
-    activations are kept, like the authors' baseline (~1.25 GB per copy there).
+    Memory: the B * n rotated copies go through the net in chunks of about
+    ``chunk_size`` images (whole angles per chunk, at least one). When gradients are
+    needed and ``checkpoint`` is set, each chunk is recomputed in the backward pass
+    (torch.utils.checkpoint), so only one chunk's activations are alive at once,
+    for about one extra forward pass of compute; otherwise all copies' activations
+    are kept, like the authors' baseline (~1.25 GB per copy at 480 x 480 there).
+    ``chunk_size=None`` runs all copies in one batch.
 
     Bilateral symmetry: a grasp at theta and at theta + pi is the same grasp, but a
     plain CNN does not know it. With ``bilateral=True`` channel j averages the
@@ -111,14 +114,14 @@ class TransporterPickRotated(nn.Module):
         widths: str | Sequence[int] = "default",
         n_angles: int = 18,
         in_channels: int = 4,
-        chunk_size: int | None = 6,
+        chunk_size: int | None = 8,
         checkpoint: bool = True,
         bilateral: bool = False,
     ):
         super().__init__()
         if n_angles < 1:
             raise ValueError("n_angles must be >= 1")
-        self.net = HourglassResNet(in_channels, 1, widths)
+        self.net = HourglassResNet(in_channels, 1, widths, head_gain=PICK_HEAD_GAIN)
         self.n_angles = n_angles
         self.chunk_size = chunk_size
         self.checkpoint = checkpoint
@@ -130,11 +133,13 @@ class TransporterPickRotated(nn.Module):
 
     def _score(self, canvas: torch.Tensor, angles: list[float], h: int, w: int) -> torch.Tensor:
         """canvas (B, C, S, S) and r angles -> (B, r, h, w) scores of grasps at those angles."""
-        b = canvas.shape[0]
-        turned = _rotate_many(canvas, [-a for a in angles])  # (B, r, C, S, S)
-        y = self.net(turned.flatten(0, 1))  # (B*r, 1, S, S)
-        y = y.view(b, len(angles), *y.shape[-2:])
-        back = torch.stack([rotate(y[:, i : i + 1], a)[:, 0] for i, a in enumerate(angles)], dim=1)
+        b, c, s, _ = canvas.shape
+        r = len(angles)
+        # One batch of B*r copies, copy (b, i) turned by -angles[i]; rotate() snaps quarter turns to rot90.
+        theta = torch.tensor(angles, dtype=torch.float64).repeat(b)  # (B*r,)
+        copies = canvas[:, None].expand(b, r, c, s, s).reshape(b * r, c, s, s)
+        y = self.net(rotate(copies, -theta))  # (B*r, 1, S, S)
+        back = rotate(y, theta).view(b, r, s, s)
         return _center_crop(back, h, w)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
@@ -144,7 +149,8 @@ class TransporterPickRotated(nn.Module):
         angles = self.angles()
         if self.bilateral:
             angles = angles + [a + math.pi for a in angles]
-        step = self.chunk_size or len(angles)
+        b = obs.shape[0]
+        step = len(angles) if self.chunk_size is None else max(1, self.chunk_size // b)
         recompute = self.checkpoint and torch.is_grad_enabled() and step < len(angles)
         parts = []
         for start in range(0, len(angles), step):
@@ -162,25 +168,31 @@ class TransporterPickRotated(nn.Module):
 class TransporterPlace(nn.Module):
     """Transporter place ("transport") net: (B, 4, H, W), pick_uv (B, 2) -> logits (B, n_rotations, H, W).
 
-    logits = scale * correlate(phi(pad(obs)), psi(R_n(c)))[..., :H, :W], where
+    logits = scale * correlate(phi(pad(obs)), psi(R_n(c))), where (r = crop_size / 2,
+    S = 2r + 1, the crop convention of ``etn.models.preprocess.crop_around`` shared
+    with ``EquivariantPlace``):
 
-    * ``pad`` zero-pads by ``crop_size // 2`` on every side, so phi's map is
-      (B, feature_dim, H + crop, W + crop);
-    * ``c`` is the crop of side ``crop_size`` whose pixel ``crop_size // 2`` is the
-      pick pixel (rows ``u - crop/2 .. u + crop/2 - 1``), so that a scene patch
-      equal to the crop at cell q scores highest at output cell q;
-    * ``R_n(c)[k]`` is the crop turned by ``+2 pi k / n`` about its centre; the crop
-      is cut with a margin (side ``context_size``, covering the crop's corners at
-      any angle), rotated, then centre-cropped, so the corners of a rotated crop
-      hold real scene rather than zeros (like Ravens, which rotates the scene about
-      the pick point);
-    * psi is applied to each of the n rotated crops independently, giving kernels
-      (B, n, feature_dim, crop, crop).
+    * ``pad`` zero-pads by r on every side: phi's map is (B, feature_dim, H + 2r, W + 2r)
+      and the valid correlation with S x S kernels has exactly H x W cells, the
+      kernel's centre over cell (u, v);
+    * ``c`` is the S x S crop centred on the pick pixel;
+    * ``R_n(c)[k]`` is c turned by ``+2 pi k / n`` about its centre pixel. The crop is
+      cut with a margin (radius ``context_radius`` = ceil(r sqrt 2) + 1, enough for
+      bilinear samples at the rotated corners), lifted, then centre-cropped to S, so
+      the corners of a rotated crop hold real scene rather than zeros (as in Ravens,
+      which rotates the scene about the pick point). Rotating that context by 90
+      degrees is still exactly a quarter-turn of every R_n(c)[k];
+    * psi runs on each of the n rotated crops independently (one batch of B * n),
+      giving kernels (B, n, feature_dim, S, S). This rotate-then-encode order is
+      what makes the baseline n times costlier in psi than ``EquivariantPlace``
+      (encode once, rotate psi's output).
 
-    ``scale = 1 / (feature_dim * crop_size**2)`` makes a logit the *mean* of the
-    products phi . psi rather than their sum (12,288 terms for 3 x 64 x 64), so
-    initial logits are O(1e-4) and the initial loss is ln(n * H * W) (14.4 at
-    320 x 160) instead of saturated, while the nets can still scale their outputs.
+    ``scale = 1 / sqrt(feature_dim * S**2)`` (as in scaled dot-product attention)
+    keeps the sum of 12,675 products (3 x 65 x 65) from saturating the softmax: with
+    ``head_gain = 0.5`` the initial logits have a std of ~0.03 and the initial loss is
+    ~ln(n H W) (14.4 at 320 x 160; the authors' code starts near 10^3). A 1/N (mean)
+    scale also starts at ln(n H W) but, in a 25-step single-sample check, learned
+    several times slower: the logits' gradient shrinks with it.
     """
 
     def __init__(
@@ -190,57 +202,50 @@ class TransporterPlace(nn.Module):
         crop_size: int = 64,
         feature_dim: int = 3,
         in_channels: int = 4,
-        head_std: float = 0.1,
+        head_gain: float = 0.5,
     ):
         super().__init__()
         if crop_size < 2 or crop_size % 2:
-            raise ValueError("crop_size must be even (the crop is centred between pixels)")
+            raise ValueError("crop_size must be even (the crop has crop_size + 1 pixels per side)")
         self.n_rotations = n_rotations
         self.crop_size = crop_size
+        self.radius = crop_size // 2
+        self.context_radius = math.ceil(self.radius * math.sqrt(2.0)) + 1
         self.feature_dim = feature_dim
-        # Half-diagonal of the crop, rounded up, keeping the margin symmetric.
-        margin = math.ceil(crop_size * (math.sqrt(2.0) - 1.0) / 2.0)
-        self.context_size = crop_size + 2 * margin
-        self.key = HourglassResNet(in_channels, feature_dim, widths, head_std=head_std)  # phi
-        self.query = HourglassResNet(in_channels, feature_dim, widths, head_std=head_std)  # psi
-        self.scale = 1.0 / (feature_dim * crop_size * crop_size)
+        self.key = HourglassResNet(in_channels, feature_dim, widths, head_gain=head_gain)  # phi
+        self.query = HourglassResNet(in_channels, feature_dim, widths, head_gain=head_gain)  # psi
+        side = 2 * self.radius + 1
+        self.scale = 1.0 / math.sqrt(feature_dim * side * side)
 
-    def angles(self) -> list[float]:
-        """Image angles (radians) of the output channels, ``2 pi k / n_rotations``."""
-        return [2.0 * math.pi * k / self.n_rotations for k in range(self.n_rotations)]
+    def rotation_angles(self) -> torch.Tensor:
+        """(n_rotations,) image angle of each logit channel, ``2 pi k / n_rotations``."""
+        return torch.arange(self.n_rotations, dtype=torch.float64) * (2 * math.pi / self.n_rotations)
 
     def crop(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
-        """(B, C, H, W), pick_uv (B, 2) integer (row, col) -> context crops (B, C, S, S), S = context_size.
-
-        The crop's centre (S/2 - 1/2 in crop pixels) lies half a pixel above-left of
-        the pick pixel, which sits at crop index S // 2.
-        """
-        half = self.context_size // 2
-        padded = F.pad(obs, (half, half, half, half))
-        uv = pick_uv.to(torch.long).tolist()
-        # Padded row u + half - half = u is the crop's first row: rows u - half .. u + half - 1.
-        return torch.stack(
-            [padded[i, :, u : u + self.context_size, v : v + self.context_size] for i, (u, v) in enumerate(uv)]
-        )
+        """(B, C, H, W), pick_uv (B, 2) long (row, col) -> context crops (B, C, Sc, Sc),
+        Sc = 2 * context_radius + 1, centred on the pick pixel, zero outside the scene."""
+        return crop_around(obs, pick_uv, self.context_radius)
 
     def kernels(self, context: torch.Tensor) -> torch.Tensor:
-        """Context crops (B, C, S, S) -> psi(R_n(c)) (B, n_rotations, feature_dim, crop, crop)."""
+        """Context crops (B, C, Sc, Sc) -> psi(R_n(c)) (B, n_rotations, feature_dim, S, S)."""
         b = context.shape[0]
-        lifted = _center_crop(_rotate_many(context, self.angles()), self.crop_size, self.crop_size)
-        k = self.query(lifted.flatten(0, 1))  # (B*n, feature_dim, crop, crop)
-        return k.view(b, self.n_rotations, self.feature_dim, self.crop_size, self.crop_size)
+        side = 2 * self.radius + 1
+        lifted = _center_crop(lift(context, self.n_rotations), side, side)  # (B, n, C, S, S)
+        k = self.query(lifted.flatten(0, 1))  # (B*n, feature_dim, S, S)
+        return k.view(b, self.n_rotations, self.feature_dim, side, side)
 
-    def features(self, obs: torch.Tensor) -> torch.Tensor:
-        """(B, C, H, W) -> phi(pad(obs)) (B, feature_dim, H + crop, W + crop)."""
-        p = self.crop_size // 2
-        return self.key(F.pad(obs, (p, p, p, p)))
+    def scene_features(self, obs: torch.Tensor) -> torch.Tensor:
+        """(B, C, H, W) -> phi(pad(obs)) (B, feature_dim, H + 2r, W + 2r)."""
+        r = self.radius
+        return self.key(F.pad(obs, (r, r, r, r)))
 
-    def forward_crop(self, obs: torch.Tensor, context: torch.Tensor) -> torch.Tensor:
-        """obs (B, C, H, W), context crops (B, C, S, S) -> logits (B, n_rotations, H, W)."""
-        h, w = obs.shape[-2:]
-        out = correlate(self.features(obs), self.kernels(context))  # (B, n, H + 1, W + 1)
-        return out[..., :h, :w] * self.scale
+    def place_logits_from_crop(self, obs: torch.Tensor, context: torch.Tensor) -> torch.Tensor:
+        """obs (B, C, H, W), context crops (B, C, Sc, Sc) (see ``crop``) -> logits (B, n_rotations, H, W)."""
+        sc = 2 * self.context_radius + 1
+        if context.shape[-2:] != (sc, sc) or context.shape[0] != obs.shape[0]:
+            raise ValueError(f"context must be (B={obs.shape[0]}, C, {sc}, {sc}), got {tuple(context.shape)}")
+        return correlate(self.scene_features(obs), self.kernels(context)) * self.scale
 
     def forward(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
         """obs (B, C, H, W), pick_uv (B, 2) -> logits (B, n_rotations, H, W)."""
-        return self.forward_crop(obs, self.crop(obs, pick_uv))
+        return self.place_logits_from_crop(obs, self.crop(obs, pick_uv))

@@ -38,8 +38,8 @@ from __future__ import annotations
 
 import functools
 import math
-import warnings
 
+import numpy as np
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
@@ -105,12 +105,11 @@ def _block_basis(n: int, in_kind: str, out_kind: str, kernel_size: int) -> tuple
         the std of coefficient j in a layer with F_in input fields is he[j] / sqrt(F_in)
         (same formula as ``e2cnn.nn.init.generalized_he_init``, vectorised).
     """
-    from e2cnn.nn.modules.r2_conv.basisexpansion_singleblock import SingleBlockBasisExpansion
+    from e2cnn.nn.modules.r2_conv.basisexpansion_singleblock import normalize_basis
     from e2cnn.nn.modules.r2_conv.r2convolution import compute_basis_params
 
     grid, basis_filter, rings, sigma, max_freq = compute_basis_params(kernel_size)
-    g = _gspace(n)
-    kernel_basis = g.build_kernel_basis(
+    kernel_basis = _gspace(n).build_kernel_basis(
         _representation(n, in_kind),
         _representation(n, out_kind),
         sigma=sigma,
@@ -118,18 +117,28 @@ def _block_basis(n: int, in_kind: str, out_kind: str, kernel_size: int) -> tuple
         maximum_frequency=max_freq,
         maximum_offset=None,
     )
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # e2cnn's uint8-mask deprecation warning
-        block = SingleBlockBasisExpansion(kernel_basis, grid, basis_filter)
+    # Same steps as e2cnn's SingleBlockBasisExpansion (bandlimit, sample, normalise, drop
+    # elements that vanish on the grid), without its uint8-mask indexing, which newer
+    # torch rejects for some bases (e.g. 1x1 regular -> trivial).
+    mask = np.array([bool(basis_filter(a)) for a in kernel_basis], dtype=bool)
+    attrs = [a for a, keep in zip(kernel_basis, mask) if keep]
+    if not attrs:
+        raise ValueError(f"empty steerable basis for C{n} {in_kind}->{out_kind}, k={kernel_size}")
+    sampled = torch.as_tensor(kernel_basis.sample_masked(grid, mask=mask), dtype=torch.float64).permute(2, 0, 1, 3)
+    sizes = torch.tensor([a["shape"][0] for a in attrs], dtype=sampled.dtype)
+    sampled = normalize_basis(sampled.contiguous(), sizes)
+    nonzero = (sampled**2).reshape(sampled.shape[0], -1).sum(1) > 1e-2
+    if not bool(nonzero.any()):
+        raise ValueError(f"steerable basis for C{n} {in_kind}->{out_kind}, k={kernel_size} vanishes on the grid")
+    sampled = sampled[nonzero]
+    attrs = [a for a, keep in zip(attrs, nonzero.tolist()) if keep]
     # e2cnn samples point s = row * k + col (row 0 at the top, y up), so a plain
     # reshape gives conv2d's (row, col) layout.
-    sampled = block.sampled_basis.detach().to(torch.float32)  # (b, o, i, k*k)
     b, o, i, _ = sampled.shape
-    basis = sampled.reshape(b, o, i, kernel_size, kernel_size).contiguous()
+    basis = sampled.reshape(b, o, i, kernel_size, kernel_size).to(torch.float32).contiguous()
 
     # generalized He init: std = 1 / sqrt(#distinct input irreps feeding the output irrep
     #                                     * #basis elements from that input irrep to it)
-    attrs = block.attributes
     names_per_out: dict[int, set] = {}
     count: dict[tuple, int] = {}
     for a in attrs:

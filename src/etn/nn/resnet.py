@@ -89,10 +89,11 @@ class HourglassResNet(nn.Module):
     the decoder mirrors it (bilinear x2 upsampling, residual block w_i -> w_{i-1});
     a last residual block at w0 and a 1x1 head (w0 -> out_channels).
 
-    ``head_std`` is the standard deviation of the head's initial weights; small,
-    so the initial logits are close to uniform (an initial cross-entropy near
-    ln(number of classes)) without being exactly zero, which would make the
-    bilinear place score (phi . psi) start at a saddle with zero gradient.
+    The head's initial weights have standard deviation ``head_gain / sqrt(w0)``
+    (fan-in scaling, so lite and default widths start alike): small enough that
+    the initial logits are near uniform (cross-entropy near ln(number of
+    classes)), but not zero, which would start the bilinear place score
+    (phi . psi) at a saddle with zero gradient and slow the pick net's start.
     """
 
     def __init__(
@@ -101,7 +102,7 @@ class HourglassResNet(nn.Module):
         out_channels: int = 1,
         widths: str | Sequence[int] = "default",
         blocks: int = 1,
-        head_std: float = 1e-2,
+        head_gain: float = 1.0,
     ):
         super().__init__()
         widths = resolve_widths(widths)
@@ -122,7 +123,7 @@ class HourglassResNet(nn.Module):
         self.up = nn.ModuleList(ResidualBlock(c, c_prev) for c_prev, c in zip(widths[:-1], widths[1:]))
         self.final = ResidualBlock(w0, w0)
         self.head = nn.Conv2d(w0, out_channels, 1)
-        nn.init.normal_(self.head.weight, std=head_std)
+        nn.init.normal_(self.head.weight, std=head_gain / w0**0.5)
         nn.init.zeros_(self.head.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

@@ -70,7 +70,22 @@ def rotate(x: torch.Tensor, angle) -> torch.Tensor:
     if angles.shape != (b,):
         raise ValueError(f"angle must be a scalar or shape ({b},), got {tuple(angles.shape)}")
     grid = _grid(angles, h, w, x.dtype, x.device)
-    return F.grid_sample(x, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    out = F.grid_sample(x, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    quarter = _quarter_turns(angles)
+    if h == w and bool((quarter >= 0).any()):
+        # grid_sample's coordinate (un)normalisation rounds (~1e-6): substitute the
+        # exact permutation for quarter turns.
+        exact = torch.stack([torch.rot90(x, k, dims=(-2, -1)) for k in range(4)])  # (4, B, C, H, W)
+        pick = exact[quarter.clamp(min=0).to(x.device), torch.arange(b, device=x.device)]
+        out = torch.where((quarter >= 0).to(x.device)[:, None, None, None], pick, out)
+    return out
+
+
+def _quarter_turns(angles: torch.Tensor) -> torch.Tensor:
+    """k in 0..3 where angle == k*pi/2 (mod 2*pi) to float32 precision, else -1; (N,) long."""
+    q = angles.to(torch.float64) / (math.pi / 2)
+    k = torch.round(q)
+    return torch.where((q - k).abs() < 1e-6, k.long() % 4, torch.full_like(k, -1).long())
 
 
 def lift(x: torch.Tensor, n: int) -> torch.Tensor:
@@ -87,4 +102,12 @@ def lift(x: torch.Tensor, n: int) -> torch.Tensor:
     # Fold the batch into channels so that one grid per rotation serves every sample.
     xs = x.reshape(1, b * c, h, w).expand(n, b * c, h, w)
     out = F.grid_sample(xs, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
-    return out.reshape(n, b, c, h, w).transpose(0, 1)
+    out = out.reshape(n, b, c, h, w)
+    if h == w and n % 4 == 0:
+        # exact quarter turns (see ``rotate``)
+        pieces = list(out.unbind(0))
+        for k in range(1, 4):
+            pieces[k * n // 4] = torch.rot90(x, k, dims=(-2, -1))
+        pieces[0] = x
+        out = torch.stack(pieces)
+    return out.transpose(0, 1)

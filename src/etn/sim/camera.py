@@ -36,6 +36,9 @@ import numpy as np
 from etn import geometry
 from etn.sim.world import TABLE_RGBA
 
+#: Table colour as uint8 rgb, painted where no body is drawn.
+TABLE_RGB = np.round(np.asarray(TABLE_RGBA[:3]) * 255).astype(np.uint8)
+
 #: Height of the camera above the table (m). Any value above the bounds works
 #: for an orthographic camera; it only moves the clipping planes.
 EYE_HEIGHT = 1.0
@@ -94,22 +97,21 @@ class HeightmapCamera:
             _, _, rgba, zbuf, seg = p.getCameraImage(
                 self.width, self.height, viewMatrix=self.view, projectionMatrix=self.proj,
                 renderer=p.ER_TINY_RENDERER, **LIGHT)
-        rgba = np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)
-        zbuf = np.asarray(zbuf, dtype=np.float64).reshape(self.height, self.width)
-        seg = np.asarray(seg, dtype=np.int64).reshape(self.height, self.width)
-        n, f = self.near, self.far
-        dist = n / (1.0 - zbuf * (f - n) / f)  # eye distance, inverting PyBullet's zbuf
-        height = np.clip(self.eye_z - dist - self.bounds[2, 0], 0.0, None)
-        body = np.where(seg == world.ground_id, -1, seg)  # seg holds body ids, -1 for nothing
-        table = body < 0
-        height[table] = 0.0  # the table reads exactly 0
+        shape = (self.height, self.width)
+        # [::-1] flips rows from "row 0 at y max" into the u = +y convention.
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(*shape, 4)[::-1]
+        zbuf = np.asarray(zbuf, dtype=np.float32).reshape(shape)[::-1]
+        seg = np.asarray(seg, dtype=np.int32).reshape(shape)[::-1]
+        n, f = np.float32(self.near), np.float32(self.far)
+        dist = n / (1.0 - zbuf * ((f - n) / f))  # eye distance, inverting PyBullet's zbuf
+        table = (seg < 0) | (seg == world.ground_id)  # nothing drawn there but the table
+        height = np.where(table, 0.0, np.maximum(np.float32(self.eye_z - self.bounds[2, 0]) - dist, 0.0))
         color = rgba[:, :, :3].copy()
-        color[table] = np.round(np.asarray(TABLE_RGBA[:3]) * 255).astype(np.uint8)
-        flip = slice(None, None, -1)
+        color[table] = TABLE_RGB
         return {
-            "color": np.ascontiguousarray(color[flip]),
-            "depth": np.ascontiguousarray(height[flip], dtype=np.float32),
-            "segmentation": np.ascontiguousarray(body[flip], dtype=np.int32),
+            "color": color,
+            "depth": height.astype(np.float32),
+            "segmentation": np.where(table, -1, seg).astype(np.int32),
         }
 
 

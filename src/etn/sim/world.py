@@ -58,6 +58,7 @@ class World:
         self.steps = 0
         self._kinds: dict[int, str] = {}
         self.camera_hidden_ids: list[int] = []
+        self._kinematics = None  # the robot's IK client, kept across resets
         self.reset()
 
     # ------------------------------------------------------------------ scene
@@ -78,9 +79,12 @@ class World:
             from etn.sim.effectors import Suction
             from etn.sim.robot import Panda
 
-            self.robot = Panda(self)
-            self.effector = Suction(self, self.robot)
-            self.robot.go_home()
+            self.robot = Panda(self, kinematics=self._kinematics)
+            self._kinematics = self.robot.kin
+            self.effector = Suction(self, self.robot)  # sets robot.tool_length
+            if not self.robot.go_home():
+                raise RuntimeError("the robot could not reach its home pose")
+            self.effector.snap()
 
     def _make_ground(self) -> int:
         """An infinite collision plane at exactly z = 0 (exact resting heights).
@@ -168,7 +172,10 @@ class World:
         return pick_place(self, pick, place)
 
     def close(self) -> None:
-        """Disconnect the physics client; the world is unusable afterwards."""
+        """Disconnect the physics client(s); the world is unusable afterwards."""
+        if self._kinematics is not None:
+            self._kinematics.close()
+            self._kinematics = None
         try:
             self.p.disconnect()
         except pybullet.error:

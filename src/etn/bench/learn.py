@@ -1,0 +1,98 @@
+"""Sample-efficiency benchmark: the paper's Table 1 layout (task x number of demos).
+
+For every task and number of demonstrations, each agent is trained on the same
+demonstrations with the same budget (SGD steps, batch size, seed) and evaluated
+on the same unseen test seeds; the best periodic evaluation is reported, as in
+the paper, together with the step it was reached at and the wall time.
+
+This is a benchmark, not a test: on the CPU a cell takes minutes to hours.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from etn.config import TrainConfig
+
+
+@dataclass
+class LearnCell:
+    task: str
+    agent: str
+    demos: int
+    steps: int
+    best_reward: float
+    best_step: int
+    final_reward: float
+    seconds: float
+
+
+def ensure_demos(task: str, n: int, root: Path, workers: int = 1) -> Path:
+    """A folder with at least ``n`` training demonstrations of ``task`` (generated if needed)."""
+    from etn.data.demos import generate
+
+    out = root / f"{task}-train"
+    generate(task, "train", n, out, workers=workers, progress=True)
+    return out
+
+
+def run(
+    tasks: list[str],
+    demos: list[int],
+    agents: list[str],
+    steps: int,
+    eval_every: int,
+    eval_episodes: int,
+    root: str | Path = "bench-learn",
+    batch_size: int = 1,
+    size: str = "lite",
+    seed: int = 0,
+    device: str = "auto",
+    workers: int = 1,
+) -> list[LearnCell]:
+    from etn.evaluate import eval_curve
+    from etn.train import train
+
+    root = Path(root)
+    cells: list[LearnCell] = []
+    for task in tasks:
+        data = ensure_demos(task, max(demos), root / "data", workers=workers)
+        for n in demos:
+            for agent in agents:
+                out = root / "runs" / f"{task}-{agent}-{n}demos-{steps}steps-s{seed}"
+                config = TrainConfig(
+                    task=task, data=str(data), out=str(out), agent=agent, size=size, demos=n, steps=steps,
+                    batch_size=batch_size, seed=seed, device=device, eval_every=eval_every,
+                    eval_episodes=eval_episodes,
+                )
+                t0 = time.perf_counter()
+                train(config)
+                seconds = time.perf_counter() - t0
+                curve = eval_curve(out)
+                best_step, best = max(curve, key=lambda sr: (sr[1], -sr[0]))
+                cells.append(LearnCell(task, agent, n, steps, best, best_step, curve[-1][1], seconds))
+                print_table(cells)
+    return cells
+
+
+def print_table(cells: list[LearnCell]) -> None:
+    """Rows: agents; columns: task x demos; entries: best mean reward in percent."""
+    from rich.console import Console
+    from rich.table import Table
+
+    columns = sorted({(c.task, c.demos) for c in cells}, key=lambda td: (td[0], td[1]))
+    agents = list(dict.fromkeys(c.agent for c in cells))
+    table = Table(title="Success rate (best mean reward on test seeds, %) vs demonstrations")
+    table.add_column("agent")
+    for task, n in columns:
+        table.add_column(f"{task}\n{n} demo{'s' if n > 1 else ''}", justify="right")
+    by_key = {(c.agent, c.task, c.demos): c for c in cells}
+    for agent in agents:
+        row = [agent]
+        for task, n in columns:
+            c = by_key.get((agent, task, n))
+            row.append("" if c is None else f"{100 * c.best_reward:.1f}\n@{c.best_step} ({c.seconds / 60:.1f} min)")
+        table.add_row(*row)
+    Console().print(table)

@@ -1,0 +1,211 @@
+"""The gymnasium environment around a task: ``EtnEnv("block-insertion")``.
+
+Observation: ``{"color": uint8 (320, 160, 3), "depth": float32 (320, 160) heights above
+the table (m), "pixel_size": float32 (), "bounds": float32 (3, 2)}``, the orthographic
+heightmap of ``etn.sim.camera`` (conventions in ``etn.geometry``).
+
+Action: ``{"pick": (x, y, theta), "place": (x, y, theta)}`` in world metres and radians;
+x in [0.25, 0.75], y in [-0.5, 0.5], theta is wrapped to [-pi, pi). The held object turns
+by ``place.theta - pick.theta``.
+
+Episodes. ``reset(seed=s)`` rebuilds the identical scene for the same ``s`` (only
+``numpy.random.default_rng(s)`` is used; a reset without a seed draws ``s`` from the
+env's seeded generator and reports it in ``info["seed"]``). The benchmark's convention
+is even seeds for training demonstrations and odd seeds for testing; the env does not
+enforce it. Each ``step`` runs one motion primitive, waits for the scene to settle and
+returns the task's reward *delta* (Ravens' partial credit; an episode's deltas sum to
+its score in [0, 1], and a delta can be negative). ``terminated`` is true when the task
+is done or a motion failed (then the reward is 0 and ``info["failure"]`` says why);
+``truncated`` when ``task.max_steps`` steps were taken.
+
+Gymnasium ids ``etn/<TaskName>-v0`` (e.g. ``etn/BlockInsertion-v0``) are registered by
+:func:`register_envs`, which ``import etn`` calls.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from etn import geometry
+from etn.sim import camera
+from etn.sim.world import World
+from etn.tasks.registry import make_task, task_names
+
+ACTION_KEYS = ("pick", "place")
+#: Highest height a heightmap cell can report (the camera clips at the bounds' top), m.
+MAX_HEIGHT = float(geometry.BOUNDS[2, 1])
+
+
+def gym_id(task: str) -> str:
+    """Gymnasium id of a task name: ``"block-insertion"`` -> ``"etn/BlockInsertion-v0"``."""
+    return "etn/" + "".join(part.capitalize() for part in re.split(r"[-_]", task)) + "-v0"
+
+
+class EtnEnv(gymnasium.Env):
+    """One benchmark task in its own PyBullet world (see the module docstring).
+
+    Args:
+        task: a task name from :func:`etn.tasks.task_names`.
+        render_mode: ``None`` or ``"rgb_array"`` (``render()`` returns the colour heightmap).
+        hz: simulation rate (Ravens' demos and tests use 480).
+
+    Attributes:
+        task: the :class:`etn.tasks.Task`; ``world``: the :class:`etn.sim.World`.
+        max_steps: the task's step limit.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(self, task: str, render_mode: str | None = None, hz: int = 480):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                             f"got {render_mode!r}")
+        self.task = make_task(task)
+        self.task_name = self.task.name
+        self.max_steps = int(self.task.max_steps)
+        self.render_mode = render_mode
+        self.world = World(hz=hz, effector=self.task.effector)
+        self._bounds = geometry.BOUNDS.astype(np.float32)
+        rows, cols = geometry.HEIGHTMAP_SHAPE
+        self.observation_space = spaces.Dict({
+            "color": spaces.Box(0, 255, (rows, cols, 3), dtype=np.uint8),
+            "depth": spaces.Box(0.0, MAX_HEIGHT + 0.02, (rows, cols), dtype=np.float32),
+            "pixel_size": spaces.Box(0.0, 1.0, (), dtype=np.float32),
+            "bounds": spaces.Box(-10.0, 10.0, (3, 2), dtype=np.float32),
+        })
+        low = np.array([geometry.BOUNDS[0, 0], geometry.BOUNDS[1, 0], -math.pi], dtype=np.float32)
+        high = np.array([geometry.BOUNDS[0, 1], geometry.BOUNDS[1, 1], math.pi], dtype=np.float32)
+        self.action_space = spaces.Dict({k: spaces.Box(low, high, dtype=np.float32) for k in ACTION_KEYS})
+        self._seed: int | None = None
+        self._steps = 0
+        self._last: dict[str, np.ndarray] | None = None
+        self._oracle_rng = np.random.default_rng(0)
+        self._closed = False
+
+    # ------------------------------------------------------------------ API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is None:  # continue the env's generator, but keep the episode reproducible
+            seed = int(self.np_random.integers(2**31 - 1))
+        self._seed = int(seed)
+        self._steps = 0
+        self.world.reset()
+        self.task.reset(self.world, np.random.default_rng(self._seed))
+        self.world.settle()
+        # The oracle has its own stream, derived from the seed, so demos are reproducible.
+        self._oracle_rng = np.random.default_rng([self._seed, 1])
+        return self._observe(), self._info()
+
+    def step(self, action):
+        if self._last is None:
+            raise RuntimeError("call reset() before step()")
+        pick, place = parse_action(action)
+        failure = self._run_primitive(pick, place)
+        self._steps += 1
+        if failure is None:
+            self.world.settle()
+            reward, details = self.task.reward(self.world)
+            terminated = self.task.done()
+        else:
+            reward, details, terminated = 0.0, {"failure": failure}, True
+        truncated = self._steps >= self.max_steps
+        return self._observe(), float(reward), bool(terminated), bool(truncated), self._info(**details)
+
+    def oracle_action(self):
+        """The task oracle's action for the current state, or ``None`` when it has none.
+
+        Its random choices come from a generator seeded by the episode's seed, so the
+        same seed gives the same demonstration.
+        """
+        if self._last is None:
+            raise RuntimeError("call reset() before oracle_action()")
+        return self.task.oracle(self.world, self._oracle_rng)
+
+    def render(self):
+        """The colour heightmap (uint8 (320, 160, 3)) in ``"rgb_array"`` mode, else ``None``."""
+        if self.render_mode != "rgb_array":
+            return None
+        if self._last is None:
+            self._last = camera.render(self.world)
+        return self._last["color"].copy()
+
+    def close(self):
+        if not self._closed:
+            self._closed = True
+            self.world.close()
+
+    # ------------------------------------------------------------------ internals
+    def _run_primitive(self, pick, place) -> str | None:
+        """Run the task's primitive; the failure reason, or ``None`` on success."""
+        from etn.sim import primitives
+
+        try:
+            ok, reason = getattr(primitives, self.task.primitive)(self.world, pick, place)
+        except Exception as err:  # a broken motion must end the episode, not the caller
+            return f"{type(err).__name__}: {err}"
+        return None if ok else str(reason or "motion failed")
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        self._last = camera.render(self.world)
+        return {
+            "color": self._last["color"].copy(),
+            "depth": self._last["depth"].copy(),
+            "pixel_size": np.array(geometry.PIXEL_SIZE, dtype=np.float32),
+            "bounds": self._bounds.copy(),
+        }
+
+    def _info(self, **extra) -> dict:
+        return {"task": self.task_name, "seed": self._seed, "total_reward": float(self.task.total),
+                "step": self._steps, **extra}
+
+
+def parse_action(action) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """Validate an action dict; returns (pick, place) with theta wrapped to [-pi, pi).
+
+    Raises ValueError naming the problem and the offending value.
+    """
+    if not isinstance(action, Mapping):
+        raise ValueError(f"action must be a dict with keys 'pick' and 'place', got {type(action).__name__}: "
+                         f"{action!r}")
+    missing = [k for k in ACTION_KEYS if k not in action]
+    extra = [k for k in action if k not in ACTION_KEYS]
+    if missing or extra:
+        raise ValueError(f"action must have exactly the keys 'pick' and 'place'; missing {missing}, "
+                         f"unexpected {extra}")
+    (x0, x1), (y0, y1) = geometry.BOUNDS[0], geometry.BOUNDS[1]
+    out = []
+    for key in ACTION_KEYS:
+        try:
+            a = np.asarray(action[key], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"action[{key!r}] must be 3 numbers (x, y, theta), got {action[key]!r}") from None
+        if a.shape != (3,):
+            raise ValueError(f"action[{key!r}] must have shape (3,) = (x, y, theta), got shape {a.shape}: "
+                             f"{a.tolist()}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action[{key!r}] must be finite, got {a.tolist()}")
+        x, y, theta = (float(c) for c in a)
+        if not (x0 <= x <= x1 and y0 <= y <= y1):
+            raise ValueError(f"action[{key!r}] position ({x:.4f}, {y:.4f}) is outside the workspace "
+                             f"x in [{x0}, {x1}], y in [{y0}, {y1}]")
+        out.append((x, y, geometry.wrap_angle(theta)))
+    return out[0], out[1]
+
+
+def make_env(task: str, **kwargs) -> EtnEnv:
+    """``EtnEnv(task, **kwargs)``, unwrapped (``oracle_action`` is directly available)."""
+    return EtnEnv(task, **kwargs)
+
+
+def register_envs() -> None:
+    """Register ``etn/<TaskName>-v0`` for every task with gymnasium (idempotent)."""
+    for name in task_names():
+        env_id = gym_id(name)
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point="etn.env:EtnEnv", kwargs={"task": name})

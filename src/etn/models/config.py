@@ -1,0 +1,65 @@
+"""Hyper-parameters of the Equivariant Transporter models."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Sizes of f_p, f_theta, phi and psi.
+
+    group_order: n of C_n in the intermediate layers of f_p, phi, psi (paper: 6; 4, 8 ablated).
+    n_rotations: place angles, the lift R_n of psi's output (paper/Ravens: 36, 10 degrees).
+        Logit channel k = image angle +2*pi*k/n_rotations.
+    n_pick_angles: gripper angle bins over [0, pi) (18, 10 degrees); f_theta is built on
+        C_{2*n_pick_angles} with quotient C_{2m}/C_2 fields.
+    unet_widths: regular fields per level (w0..w4) of every U-Net (channels = fields * n).
+    place_channels: k, trivial output channels of phi and psi (the correlated features).
+    crop_size: even diameter s of the place crop: the crop and psi's kernels are s+1 pixels
+        square, centred on the pick pixel; the scene is zero-padded by s/2. Multiple of 16.
+    angle_crop_size: even diameter of f_theta's crop (s+1 pixels, centred on the pick pixel).
+    angle_widths: quotient fields of f_theta (lift, block 1, blocks 2-3 and convs).
+    kernel_size: of all 3x3 equivariant convs; angle_lift_kernel: f_theta's first layer.
+    """
+
+    group_order: int = 6
+    n_rotations: int = 36
+    n_pick_angles: int = 18
+    unet_widths: tuple[int, int, int, int, int] = (16, 32, 64, 112, 112)
+    place_channels: int = 3
+    crop_size: int = 64
+    angle_crop_size: int = 64
+    angle_widths: tuple[int, int, int] = (8, 16, 32)
+    kernel_size: int = 3
+    angle_lift_kernel: int = 5
+
+    def __post_init__(self):
+        if self.crop_size % 16:
+            raise ValueError(f"crop_size must be a multiple of 16 (U-Net on s+1 pixels), got {self.crop_size}")
+        if self.angle_crop_size % 2:
+            raise ValueError(f"angle_crop_size must be even, got {self.angle_crop_size}")
+        if len(self.unet_widths) != 5 or len(self.angle_widths) != 3:
+            raise ValueError("unet_widths needs 5 entries and angle_widths 3")
+
+    @classmethod
+    def lite(cls, **overrides) -> "ModelConfig":
+        """Narrow preset for CPU work (about 1/10 of the default's parameters)."""
+        base = dict(unet_widths=(4, 8, 16, 32, 64), angle_widths=(4, 8, 8))
+        base.update(overrides)
+        return cls(**base)
+
+    def replace(self, **changes) -> "ModelConfig":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ModelConfig":
+        d = dict(d)
+        for key in ("unet_widths", "angle_widths"):
+            if key in d:
+                d[key] = tuple(d[key])
+        return cls(**d)

@@ -1,0 +1,81 @@
+"""Equivariant place model: logits = R_n(psi(c)) * phi(pad(o)) (cross-correlation)."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from etn.models.config import ModelConfig
+from etn.models.preprocess import crop_around
+from etn.nn.correlation import correlate
+from etn.nn.rotate import lift
+from etn.nn.unet import EquivariantUNet
+
+__all__ = ["EquivariantPlace"]
+
+
+class EquivariantPlace(nn.Module):
+    """Pick-conditioned place logits, C_n x C_n-equivariant (the paper's Proposition 2).
+
+    forward(obs (B, 4, H, W), pick_uv (B, 2) long (row, col)) -> logits (B, R, H, W),
+    R = n_rotations. logits[b, k, u, v] scores placing the picked object's crop centre at
+    pixel (u, v) with the object rotated by image angle +2*pi*k/R (counter-clockwise as
+    displayed). Softmax over all R*H*W entries is left to the loss.
+
+    Computation (r = crop_size / 2, S = 2r + 1):
+      c   = crop_around(obs, pick_uv, r)             (B, 4, S, S), centred on the pick pixel
+      phi(pad(obs, r))                               (B, k, H+2r, W+2r)
+      Psi = lift(psi(c), R)                          (B, R, k, S, S), rotations +2*pi*i/R
+      logits = correlate(phi, Psi) / (k * S^2)       (B, R, H, W) -- valid correlation of a
+               (H+2r)-map with an S-kernel has exactly H rows, kernel centre over pixel u.
+    Dividing by the number of summed products (k*S^2 = 12,675 by default) keeps the initial
+    logits O(1): the features are spatially smooth, so the raw sum grows like k*S^2, not its
+    square root (1/sqrt gave logits of std ~30 and an initial loss ~80 vs ln(36*H*W) = 14.4).
+
+    Symmetry (tested): with T_g = rot90 and shifts m1, m2 = R * g1 / (2 pi), R * g2 / (2 pi),
+      place_logits_from_crop(T_g2 o, T_g1 c) = roll(T_g2 place_logits_from_crop(o, c), m2 - m1, dim=1).
+    Batches are processed jointly (grouped FFT correlation, no loop over samples).
+    """
+
+    def __init__(self, config: ModelConfig | None = None):
+        super().__init__()
+        self.config = config or ModelConfig()
+        c = self.config
+        self.radius = c.crop_size // 2
+        self.n_rotations = c.n_rotations
+        self.phi = EquivariantUNet(c.group_order, 4, c.place_channels, c.unet_widths, c.kernel_size)
+        self.psi = EquivariantUNet(c.group_order, 4, c.place_channels, c.unet_widths, c.kernel_size)
+        side = 2 * self.radius + 1
+        self.scale = 1.0 / (c.place_channels * side * side)
+
+    def crop(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
+        """The place crop c, (B, 4, crop_size + 1, crop_size + 1), centred on the pick pixel."""
+        return crop_around(obs, pick_uv, self.radius)
+
+    def kernels(self, crop: torch.Tensor) -> torch.Tensor:
+        """Psi(c) = R_n(psi(c)): (B, 4, S, S) -> (B, R, k, S, S)."""
+        return lift(self.psi(crop), self.n_rotations)
+
+    def scene_features(self, obs: torch.Tensor) -> torch.Tensor:
+        """phi(pad(o)): (B, 4, H, W) -> (B, k, H + 2r, W + 2r)."""
+        r = self.radius
+        return self.phi(F.pad(obs, (r, r, r, r)))
+
+    def place_logits_from_crop(self, obs: torch.Tensor, crop: torch.Tensor) -> torch.Tensor:
+        """Place logits for an explicit crop: obs (B, 4, H, W), crop (B, 4, S, S) -> (B, R, H, W)."""
+        side = 2 * self.radius + 1
+        if crop.shape[-2:] != (side, side):
+            raise ValueError(f"crop must be {side}x{side} (crop_size + 1), got {tuple(crop.shape[-2:])}")
+        if crop.shape[0] != obs.shape[0]:
+            raise ValueError("obs and crop batch sizes differ")
+        return correlate(self.scene_features(obs), self.kernels(crop)) * self.scale
+
+    def forward(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
+        return self.place_logits_from_crop(obs, self.crop(obs, pick_uv))
+
+    def rotation_angles(self) -> torch.Tensor:
+        """(R,) image-frame angle of each logit channel, 2*pi*k/R."""
+        return torch.arange(self.n_rotations, dtype=torch.float64) * (2 * math.pi / self.n_rotations)

@@ -1,0 +1,161 @@
+"""End effectors mounted on the Panda's hand.
+
+Only :class:`Suction` exists now; a parallel gripper or a spatula would subclass
+:class:`Effector` and set ``tool_length`` on the robot the same way.
+
+Frames: the hand link's +z axis is the tool axis (pointing down in top-down
+poses); the tool tip lies ``tool_length`` m along it from the hand origin.
+"""
+
+from __future__ import annotations
+
+from etn.sim.objects import Cylinder, make_body
+from etn.sim.robot import HAND_LINK
+
+#: Two bodies touch when their contact distance is below this (m).
+CONTACT_DISTANCE = 1e-3
+
+
+class Effector:
+    """Common interface of end effectors.
+
+    Subclasses create their bodies in ``__init__``, set ``robot.tool_length``
+    and implement the methods below.
+    """
+
+    #: m from the hand origin to the tool tip.
+    tool_length = 0.0
+
+    def __init__(self, world, robot):
+        self.world = world
+        self.robot = robot
+        self.p = world.p
+
+    def detect_contact(self) -> bool:
+        """True if the tool (or what it holds) touches something."""
+        raise NotImplementedError
+
+    def activate(self) -> bool:
+        """Switch the tool on (e.g. suction); returns True if something was grasped."""
+        return False
+
+    def release(self) -> None:
+        """Switch the tool off, letting go of anything held."""
+
+    def check_grasp(self) -> bool:
+        """True if the tool holds an object."""
+        return False
+
+    def snap(self) -> None:
+        """Re-seat the tool bodies on the hand after the arm was teleported."""
+
+
+class Suction(Effector):
+    """A suction cup: a cylinder (with collision) fixed to the Panda hand by a compliant constraint.
+
+    As in Ravens, the cup is its own body held by a fixed constraint of limited
+    force (``MAX_FORCE``), so it gives a little when pressed instead of pushing
+    objects through the table, and it reaches below the (disabled) fingers so it
+    touches objects first. Suction sticks to whatever rigid body the cup touches,
+    keeping the current relative pose; fixed bodies cannot be picked.
+
+    Attributes:
+        cup: body id of the cup.
+        held_id: body id of the held object, or None.
+    """
+
+    RADIUS = 0.012
+    LENGTH = 0.09
+    #: Cup top below the hand origin (inside the hand's housing, which ends at
+    #: 0.083 m; the disabled fingertips reach 0.145 m), m.
+    TOP_OFFSET = 0.07
+    tool_length = TOP_OFFSET + LENGTH
+    #: Force limit (N) of the cup-to-hand and cup-to-object constraints.
+    MAX_FORCE = 50.0
+
+    def __init__(self, world, robot):
+        super().__init__(world, robot)
+        p = self.p
+        robot.tool_length = self.tool_length
+        self.cup = make_body(world, [Cylinder(self.RADIUS, self.LENGTH)], (0, 0, 1.0), mass=0.05,
+                             color=(0.9, 0.9, 0.9, 1.0), kind="fixed")
+        world._kinds.pop(self.cup, None)  # part of the robot, not a scene object
+        world.camera_hidden_ids.append(self.cup)
+        # The cup overlaps the hand's housing: never collide with the arm.
+        for link in range(-1, p.getNumJoints(robot.body)):
+            p.setCollisionFilterPair(self.cup, robot.body, -1, link, 0)
+        # Cup centre on the tool axis, half its length above the tip.
+        self._offset = [0.0, 0.0, self.TOP_OFFSET + 0.5 * self.LENGTH]
+        # Constraint frames are relative to the link's centre of mass, not its URDF frame.
+        state = p.getLinkState(robot.body, HAND_LINK)
+        com_pos, com_orn = p.invertTransform(state[2], state[3])
+        mount_pos, mount_orn = p.multiplyTransforms(com_pos, com_orn, self._offset, [0, 0, 0, 1])
+        self.mount = p.createConstraint(
+            robot.body, HAND_LINK, self.cup, -1, p.JOINT_FIXED, [0, 0, 0],
+            parentFramePosition=mount_pos, childFramePosition=[0, 0, 0],
+            parentFrameOrientation=mount_orn)
+        p.changeConstraint(self.mount, maxForce=self.MAX_FORCE)
+        self.held_id: int | None = None
+        self._grip: int | None = None
+        self.snap()
+
+    def snap(self) -> None:
+        """Teleport the cup to its mounted pose on the hand (after the arm was teleported)."""
+        p = self.p
+        state = p.getLinkState(self.robot.body, HAND_LINK, computeForwardKinematics=True)
+        pos, orn = p.multiplyTransforms(state[4], state[5], self._offset, [0, 0, 0, 1])
+        p.resetBasePositionAndOrientation(self.cup, pos, orn)
+        p.resetBaseVelocity(self.cup, [0, 0, 0], [0, 0, 0])
+
+    def _contacts(self, body: int, exclude=()) -> list:
+        """Contact points of ``body`` (as bodyA) that actually touch (PyBullet also lists
+        points up to a few mm apart), excluding bodies in ``exclude``."""
+        return [c for c in self.p.getContactPoints(bodyA=body)
+                if c[2] not in exclude and c[8] < CONTACT_DISTANCE]
+
+    def detect_contact(self) -> bool:
+        """True if the cup touches anything or, while holding, the held object touches anything else."""
+        if self.held_id is not None:
+            return bool(self._contacts(self.held_id, exclude=(self.cup, self.robot.body)))
+        return bool(self._contacts(self.cup, exclude=(self.robot.body,)))
+
+    def activate(self) -> bool:
+        """Stick to the rigid body the cup touches; returns True if one was grasped."""
+        if self.held_id is not None:
+            return True
+        touched = [c[2] for c in self._contacts(self.cup, exclude=(self.robot.body,))]
+        rigid = [b for b in touched if self.world.kind(b) == "rigid"]
+        if not rigid:
+            return False  # nothing, the table, or only fixed bodies under the cup
+        body = max(set(rigid), key=rigid.count)  # the body with the most contact points
+        p = self.p
+        cup_pos, cup_orn = p.getBasePositionAndOrientation(self.cup)
+        obj_pos, obj_orn = p.getBasePositionAndOrientation(body)
+        inv_pos, inv_orn = p.invertTransform(cup_pos, cup_orn)
+        rel_pos, rel_orn = p.multiplyTransforms(inv_pos, inv_orn, obj_pos, obj_orn)
+        self._grip = p.createConstraint(
+            self.cup, -1, body, -1, p.JOINT_FIXED, [0, 0, 0],
+            parentFramePosition=rel_pos, childFramePosition=[0, 0, 0],
+            parentFrameOrientation=rel_orn, childFrameOrientation=[0, 0, 0, 1])
+        p.changeConstraint(self._grip, maxForce=self.MAX_FORCE)
+        self.held_id = body
+        return True
+
+    def release(self) -> None:
+        """Let go of the held object, if any."""
+        if self._grip is not None:
+            self.p.removeConstraint(self._grip)
+        self._grip = None
+        self.held_id = None
+
+    def check_grasp(self) -> bool:
+        return self.held_id is not None
+
+    def held_bottom_below_tip(self) -> float:
+        """How far (m) the held object's lowest point hangs below the tool tip; 0 if nothing is held."""
+        if self.held_id is None:
+            return 0.0
+        lo, _ = self.p.getAABB(self.held_id)
+        tip, _, _ = self.robot.tip_pose()
+        return max(0.0, float(tip[2] - lo[2]))
+

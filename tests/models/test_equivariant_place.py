@@ -1,0 +1,117 @@
+"""Equivariant place: the paper's Proposition 2 on the pixel grid, batching, initial loss."""
+
+import math
+
+import pytest
+import torch
+import torch.nn.functional as F
+
+from etn.models import EquivariantPlace, ModelConfig, crop_around
+
+# C4 intermediate group so that 90-degree rotations are exact; 36 place rotations,
+# so 90 degrees = a shift of 9 channels.
+CFG = ModelConfig(group_order=4, unet_widths=(2, 2, 3, 3, 4), crop_size=16, n_rotations=36)
+
+
+def rot(x, k=1):
+    return torch.rot90(x, k, dims=(-2, -1))
+
+
+@pytest.fixture(scope="module")
+def setup():
+    torch.manual_seed(0)
+    model = EquivariantPlace(CFG).double()
+    obs = torch.randn(2, 4, 32, 48, dtype=torch.float64)  # non-square: rot90 changes the shape
+    crop = torch.randn(2, 4, 17, 17, dtype=torch.float64)
+    with torch.no_grad():
+        base = model.place_logits_from_crop(obs, crop)
+    return model, obs, crop, base
+
+
+def test_shapes(setup):
+    model, obs, crop, base = setup
+    assert base.shape == (2, 36, 32, 48)
+    assert model(obs, torch.tensor([[0, 0], [31, 47]])).shape == (2, 36, 32, 48)
+
+
+@pytest.mark.parametrize("g1", [0, 1, 2, 3])
+@pytest.mark.parametrize("g2", [0, 1, 2, 3])
+def test_proposition_2(setup, g1, g2):
+    """f(T_g1 c, T_g2 o) = rho_reg(g2 - g1) T_g2 f(c, o): pure pick (g2=0), pure place (g1=0),
+    invariance (g1=g2) and the general case."""
+    model, obs, crop, base = setup
+    with torch.no_grad():
+        lhs = model.place_logits_from_crop(rot(obs, g2), rot(crop, g1))
+    rhs = torch.roll(rot(base, g2), 9 * (g2 - g1), dims=1)
+    torch.testing.assert_close(lhs, rhs, rtol=1e-4, atol=1e-8)
+    if (g2 - g1) % 2:
+        # negative control: the wrong channel-shift direction must fail (a shift of 9 and of
+        # -9 differ unless g2 - g1 is a half turn)
+        wrong = torch.roll(rot(base, g2), -9 * (g2 - g1), dims=1)
+        assert (lhs - wrong).abs().max() > 1e-3 * base.abs().max()
+
+
+def test_non_equivariant_psi_breaks_proposition_2(setup):
+    model, obs, crop, _ = setup
+    broken = EquivariantPlace(CFG).double()
+    broken.load_state_dict(model.state_dict())
+    broken.psi.lift = torch.nn.Conv2d(4, broken.psi.lift.out_channels, 3, padding=1).double()
+    with torch.no_grad():
+        base = broken.place_logits_from_crop(obs, crop)
+        lhs = broken.place_logits_from_crop(obs, rot(crop, 1))
+    assert (lhs - torch.roll(base, -9, dims=1)).abs().max() > 1e-3 * base.abs().max()
+
+
+def _rot_uv(uv, k, h, w):
+    uv = uv.clone()
+    for _ in range(k % 4):
+        uv = torch.stack((w - 1 - uv[:, 1], uv[:, 0]), dim=1)
+        h, w = w, h
+    return uv
+
+
+def test_forward_scene_rotation(setup):
+    # rotating the whole scene (obs and pick pixel) rotates the crop with it: g1 = g2, so
+    # the logits only rotate spatially (no channel shift)
+    model, obs, _, _ = setup
+    uv = torch.tensor([[5, 40], [16, 3]])
+    with torch.no_grad():
+        y = model(obs, uv)
+        y1 = model(rot(obs), _rot_uv(uv, 1, 32, 48))
+    torch.testing.assert_close(y1, rot(y), rtol=1e-4, atol=1e-8)
+
+
+def test_batched_equals_per_sample(setup):
+    model, obs, crop, base = setup
+    with torch.no_grad():
+        for b in range(2):
+            single = model.place_logits_from_crop(obs[b : b + 1], crop[b : b + 1])
+            torch.testing.assert_close(single, base[b : b + 1], rtol=1e-6, atol=1e-9)
+        # each sample uses its own kernels: swapping crops changes the result
+        swapped = model.place_logits_from_crop(obs, crop.flip(0))
+    assert (swapped - base).abs().max() > 1e-3 * base.abs().max()
+
+
+def test_crop_is_centred_on_pick_pixel():
+    obs = torch.arange(2 * 1 * 32 * 48, dtype=torch.float32).reshape(2, 1, 32, 48)
+    uv = torch.tensor([[0, 47], [10, 20]])
+    c = crop_around(obs, uv, 8)
+    assert c.shape == (2, 1, 17, 17)
+    assert c[0, 0, 8, 8] == obs[0, 0, 0, 47] and c[1, 0, 8, 8] == obs[1, 0, 10, 20]
+    assert c[1, 0, 0, 0] == obs[1, 0, 2, 12]
+    assert (c[0, 0, :8] == 0).all() and (c[0, 0, :, 9:] == 0).all()
+    with pytest.raises(ValueError):
+        crop_around(obs, torch.tensor([[32, 0], [0, 0]]), 8)
+
+
+def test_initial_loss_not_saturated():
+    torch.manual_seed(0)
+    model = EquivariantPlace(ModelConfig.lite())
+    obs = torch.randn(1, 4, 160, 80) * 2.0
+    with torch.no_grad():
+        logits = model(obs, torch.tensor([[80, 40]]))
+    assert logits.shape == (1, 36, 160, 80)
+    target = torch.tensor([36 * 160 * 80 // 3])
+    loss = F.cross_entropy(logits.flatten(1), target).item()
+    uniform = math.log(36 * 160 * 80)
+    assert abs(loss - uniform) < 2.0, (loss, uniform)

@@ -1,0 +1,142 @@
+"""Steerable convs, pooling and upsampling: exact rotation equivariance on the pixel grid."""
+
+import math
+
+import pytest
+import torch
+
+from etn.nn.equivariant import (
+    QUOTIENT,
+    REGULAR,
+    TRIVIAL,
+    EquivariantConv,
+    ResidualBlock,
+    field_size,
+    learnable_state_dict,
+    max_pool,
+    upsample,
+)
+
+
+def rot(x, k=1):
+    return torch.rot90(x, k, dims=(-2, -1))
+
+
+def field_roll(y, kind, n, fields, steps):
+    """Apply rho(g^steps) channel-wise: roll every field of a regular/quotient tensor."""
+    if kind == TRIVIAL:
+        return y
+    s = field_size(kind, n)
+    b, _, h, w = y.shape
+    return torch.roll(y.reshape(b, fields, s, h, w), steps, dims=2).reshape(b, fields * s, h, w)
+
+
+CASES = [
+    # n, in kind, out kind, kernel, rotation (quarter turns), group steps per rotation
+    (4, TRIVIAL, REGULAR, 3, 1, 1),
+    (4, REGULAR, REGULAR, 3, 1, 1),
+    (4, REGULAR, TRIVIAL, 3, 1, 1),
+    (8, REGULAR, REGULAR, 5, 1, 2),
+    (6, REGULAR, REGULAR, 3, 2, 3),
+    (6, REGULAR, REGULAR, 1, 2, 3),
+    (36, TRIVIAL, QUOTIENT, 5, 1, 9),
+    (36, QUOTIENT, QUOTIENT, 3, 1, 9),
+    (8, REGULAR, QUOTIENT, 3, 1, 2),
+    (36, QUOTIENT, QUOTIENT, 3, 1, 9),
+]
+
+
+@pytest.mark.parametrize("n,ki,ko,k,quarters,steps", CASES)
+def test_conv_equivariance(n, ki, ko, k, quarters, steps):
+    torch.manual_seed(0)
+    conv = EquivariantConv(n, ki, 2, ko, 3, k).double()
+    with torch.no_grad():
+        conv.bias.normal_()
+    x = torch.randn(2, conv.in_channels, 11, 10, dtype=torch.float64)
+    gx = field_roll(rot(x, quarters), ki, n, 2, steps)
+    expect = field_roll(rot(conv(x), quarters), ko, n, 3, steps)
+    torch.testing.assert_close(conv(gx), expect, rtol=1e-9, atol=1e-9)
+
+
+def test_strided_conv_on_odd_sizes():
+    conv = EquivariantConv(4, TRIVIAL, 1, REGULAR, 2, 3, stride=2).double()
+    x = torch.randn(1, 1, 17, 17, dtype=torch.float64)
+    y = conv(x)
+    assert y.shape[-2:] == (9, 9)
+    torch.testing.assert_close(conv(rot(x)), field_roll(rot(y), REGULAR, 4, 2, 1))
+    with pytest.raises(ValueError):
+        conv(torch.randn(1, 1, 16, 16))
+
+
+def test_regular_roll_direction_negative_control():
+    conv = EquivariantConv(4, TRIVIAL, 1, REGULAR, 2, 3).double()
+    x = torch.randn(1, 1, 9, 9, dtype=torch.float64)
+    wrong = field_roll(rot(conv(x)), REGULAR, 4, 2, -1)
+    assert (conv(rot(x)) - wrong).abs().max() > 1e-3
+
+
+def test_unconstrained_conv_is_not_equivariant():
+    # negative control for the check itself: a plain conv with the same shapes fails it
+    torch.manual_seed(0)
+    plain = torch.nn.Conv2d(1, 4, 3, padding=1).double()
+    x = torch.randn(1, 1, 9, 9, dtype=torch.float64)
+    assert (plain(rot(x)) - field_roll(rot(plain(x)), REGULAR, 4, 1, 1)).abs().max() > 1e-3
+
+
+def test_c6_is_not_exact_for_90_degrees():
+    conv = EquivariantConv(6, TRIVIAL, 1, REGULAR, 1, 3).double()
+    x = torch.randn(1, 1, 9, 9, dtype=torch.float64)
+    errs = [(conv(rot(x)) - field_roll(rot(conv(x)), REGULAR, 6, 1, s)).abs().max() for s in range(6)]
+    assert min(errs) > 1e-3
+
+
+def test_residual_block_and_pool_upsample_equivariance():
+    torch.manual_seed(1)
+    block = ResidualBlock(4, 2, 3).double()
+    for size in (16, 17):
+        x = torch.randn(1, 8, size, size, dtype=torch.float64)
+        y = block(x)
+        torch.testing.assert_close(block(field_roll(rot(x), REGULAR, 4, 2, 1)), field_roll(rot(y), REGULAR, 4, 3, 1))
+        p = max_pool(x)
+        assert p.shape[-1] == (size + 1) // 2
+        torch.testing.assert_close(max_pool(rot(x)), rot(p))
+        u = upsample(p, (size, size))
+        assert u.shape[-2:] == (size, size)
+        torch.testing.assert_close(upsample(rot(p), (size, size)), rot(u))
+    # mixed parity
+    x = torch.randn(1, 2, 17, 16, dtype=torch.float64)
+    p = max_pool(x)
+    assert p.shape[-2:] == (9, 8)
+    torch.testing.assert_close(max_pool(rot(x, 2)), rot(p, 2))
+    torch.testing.assert_close(upsample(rot(p, 2), (17, 16)), rot(upsample(p, (17, 16)), 2))
+
+
+def test_matches_e2cnn_filter_and_init():
+    from e2cnn import gspaces
+    from e2cnn import nn as enn
+    from e2cnn.nn.init import _generalized_he_init_variances
+
+    from etn.nn.equivariant import _block_basis
+
+    g = gspaces.Rot2dOnR2(6)
+    ref = enn.R2Conv(enn.FieldType(g, [g.regular_repr] * 3), enn.FieldType(g, [g.regular_repr] * 2), 3, padding=1)
+    mine = EquivariantConv(6, REGULAR, 3, REGULAR, 2, 3)
+    with torch.no_grad():
+        mine.weight.copy_(ref.weights.view(2, 3, -1))
+    torch.testing.assert_close(mine.filter(), ref.expand_parameters()[0], rtol=1e-5, atol=1e-6)
+    _, he = _block_basis(6, REGULAR, REGULAR, 3)
+    torch.testing.assert_close(_generalized_he_init_variances(ref.basisexpansion).view(2, 3, -1), (he / math.sqrt(3)).expand(2, 3, -1))
+
+
+def test_init_not_zero_and_small_state_dict():
+    a = EquivariantConv(6, REGULAR, 4, REGULAR, 4, 3)
+    b = EquivariantConv(6, REGULAR, 2, REGULAR, 5, 3)
+    assert a.weight.abs().min() > 0 and 0.02 < a.weight.std() < 1.0
+    # the basis is one shared constant, not saved
+    assert a.basis.data_ptr() == b.basis.data_ptr()
+    assert set(a.state_dict()) == {"weight", "bias"}
+    assert set(learnable_state_dict(a)) == {"weight", "bias"}
+    fresh = EquivariantConv(6, REGULAR, 4, REGULAR, 4, 3)
+    fresh.load_state_dict(a.state_dict())
+    x = torch.randn(1, 24, 8, 8)
+    torch.testing.assert_close(fresh(x), a(x))

@@ -1,0 +1,61 @@
+"""The equivariant residual U-Net: exact C_n equivariance on the pixel grid."""
+
+import pytest
+import torch
+
+from etn.nn.unet import EquivariantUNet
+
+SMALL = (2, 2, 3, 3, 4)
+
+
+def rot(x, k=1):
+    return torch.rot90(x, k, dims=(-2, -1))
+
+
+@pytest.mark.parametrize(
+    "n,quarters,h,w",
+    [(4, 1, 64, 64), (4, 1, 65, 65), (4, 1, 32, 48), (8, 1, 32, 32), (6, 2, 64, 48), (6, 2, 33, 33)],
+)
+def test_unet_equivariance(n, quarters, h, w):
+    torch.manual_seed(0)
+    net = EquivariantUNet(n, 4, 2, SMALL).double()
+    x = torch.randn(2, 4, h, w, dtype=torch.float64)
+    y = net(x)
+    assert y.shape == (2, 2, h, w)
+    torch.testing.assert_close(net(rot(x, quarters)), rot(y, quarters), rtol=1e-6, atol=1e-8)
+
+
+def test_c6_not_equivariant_to_90_degrees():
+    net = EquivariantUNet(6, 4, 1, SMALL).double()
+    x = torch.randn(1, 4, 32, 32, dtype=torch.float64)
+    assert (net(rot(x)) - rot(net(x))).abs().max() > 1e-3
+
+
+def test_non_equivariant_layer_breaks_the_check():
+    # negative control: replace the lifting conv by an unconstrained conv of the same shape
+    torch.manual_seed(0)
+    net = EquivariantUNet(4, 4, 1, SMALL).double()
+    plain = torch.nn.Conv2d(4, net.lift.out_channels, 3, padding=1).double()
+    net.lift = plain
+    x = torch.randn(1, 4, 32, 32, dtype=torch.float64)
+    assert (net(rot(x)) - rot(net(x))).abs().max() > 1e-3
+
+
+def test_bad_sizes_raise():
+    net = EquivariantUNet(4, 4, 1, SMALL)
+    with pytest.raises(ValueError, match="multiple of 16"):
+        net(torch.randn(1, 4, 40, 32))
+    with pytest.raises(ValueError):
+        net(torch.randn(1, 3, 32, 32))
+
+
+def test_batch_matches_single_and_gradients_flow():
+    torch.manual_seed(0)
+    net = EquivariantUNet(4, 4, 1, SMALL)
+    x = torch.randn(3, 4, 32, 32)
+    y = net(x)
+    for i in range(3):
+        torch.testing.assert_close(net(x[i : i + 1]), y[i : i + 1], rtol=1e-4, atol=1e-5)
+    y.square().mean().backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in net.parameters())
+    assert set(k.split(".")[-1] for k in net.state_dict()) <= {"weight", "bias"}

@@ -1,0 +1,105 @@
+"""Suction pick-and-place, failures and reach."""
+
+import math
+
+import numpy as np
+import pytest
+
+from etn.sim import World, box
+from etn.sim.primitives import TRAVEL_Z
+
+
+@pytest.fixture(scope="module")
+def world():
+    w = World()
+    yield w
+    w.close()
+
+
+def _yaw(world, body):
+    return world.p.getEulerFromQuaternion(world.pose(body)[1])[2]
+
+
+def _angle_diff(a, b):
+    return abs((a - b + math.pi) % (2 * math.pi) - math.pi)
+
+
+def test_pick_place_moves_and_turns_a_block(world):
+    world.reset()
+    block = box(world, (0.02, 0.02, 0.02), (0.4, 0.2), yaw=0.2, color=(1, 0, 0, 1))
+    assert world.settle()
+    steps0 = world.steps
+    ok, reason = world.pick_place((0.4, 0.2, 0.0), (0.6, -0.3, math.pi / 2))
+    assert ok and reason == "placed", reason
+    assert world.steps - steps0 < 2500
+    assert world.settle()
+    pos, _ = world.pose(block)
+    assert np.linalg.norm(pos[:2] - [0.6, -0.3]) < 0.005
+    assert abs(pos[2] - 0.02) < 1e-3  # resting on the table
+    assert _angle_diff(_yaw(world, block), 0.2 + math.pi / 2) < math.radians(3)
+    assert not world.effector.check_grasp()
+    assert world.robot.tip_pose()[0][2] > 0.28 + 0.02  # retreated above the view
+
+
+def test_turns_of_any_size_and_stacking(world):
+    world.reset()
+    a = box(world, (0.02, 0.02, 0.02), (0.3, -0.4))
+    b = box(world, (0.02, 0.02, 0.02), (0.7, 0.4))
+    assert world.settle()
+    ok, reason = world.pick_place((0.3, -0.4, 2.0), (0.7, 0.4, 2.0 - 3.0))  # turn by -3 rad
+    assert ok and reason == "placed", reason
+    assert world.settle()
+    pos, _ = world.pose(a)
+    assert np.linalg.norm(pos[:2] - [0.7, 0.4]) < 0.005 and abs(pos[2] - 0.06) < 2e-3
+    assert _angle_diff(_yaw(world, a), -3.0) < math.radians(3)
+    assert _angle_diff(_yaw(world, b), 0.0) < math.radians(1)
+
+
+def test_fixed_body_cannot_be_picked(world):
+    world.reset()
+    fixture = box(world, (0.05, 0.05, 0.01), (0.5, 0.1), fixed=True)
+    ok, reason = world.pick_place((0.5, 0.1, 0.0), (0.6, -0.2, 0.0))
+    assert ok and reason == "nothing grasped"
+    assert not world.effector.check_grasp()
+    np.testing.assert_allclose(world.pose(fixture)[0], [0.5, 0.1, 0.01], atol=1e-9)
+    assert world.robot.tip_pose()[0][2] > TRAVEL_Z - 0.005
+
+
+def test_empty_pick(world):
+    world.reset()
+    ok, reason = world.pick_place((0.5, 0.0, 0.0), (0.6, 0.0, 0.0))
+    assert ok and reason == "nothing grasped"
+
+
+@pytest.mark.parametrize("place", [(1.5, 0.0, 0.0), (0.05, 0.0, 0.0), (0.5, 1.2, 0.0)])
+def test_impossible_target_fails_cleanly(world, place):
+    world.reset()
+    block = box(world, (0.02, 0.02, 0.02), (0.5, 0.0))
+    assert world.settle()
+    steps0 = world.steps
+    ok, reason = world.pick_place((0.5, 0.0, 0.0), place)
+    assert not ok and "reach" in reason
+    assert world.steps == steps0  # checked before moving
+    np.testing.assert_allclose(world.pose(block)[0], [0.5, 0.0, 0.02], atol=1e-3)
+
+
+def test_move_budget_exhaustion_returns_reason(world):
+    world.reset()
+    ok, reason = world.robot.move_tip((0.7, 0.4, 0.1), 0.0, max_steps=10)
+    assert not ok and "budget" in reason
+
+
+def test_reach_whole_workspace(world):
+    """Top-down at any height in 0..0.3 m over a grid including the corners, at wrist angles
+    across the range pick_place uses."""
+    world.reset()
+    robot = world.robot
+    misses = []
+    for x in np.linspace(0.25, 0.75, 5):
+        for y in np.linspace(-0.5, 0.5, 5):
+            for z in (0.0, 0.15, 0.3):
+                for j7 in (-2.7, 0.0, 2.7):
+                    yaw = robot.wrist_angle((x, y), 0.0) - j7
+                    if not robot.reachable((x, y, z), yaw):
+                        misses.append((x, y, z, j7))
+    assert misses == []
