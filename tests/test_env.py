@@ -3,7 +3,14 @@
 from __future__ import annotations
 
 import math
+import sys
 import time
+from pathlib import Path
+
+try:
+    import etn  # noqa: F401
+except ImportError:  # run from the source tree
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 import gymnasium
 import numpy as np
@@ -90,7 +97,7 @@ def test_failed_motion_ends_the_episode(env, monkeypatch):
     monkeypatch.setattr(primitives, "pick_place", lambda world, pick, place: (False, "timeout"))
     obs, reward, terminated, truncated, info = env.step(GOOD)
     assert (reward, terminated, truncated, info["failure"]) == (0.0, True, False, "timeout")
-    assert env.observation_space.contains(obs) and info["step"] == 1
+    assert env.observation_space.contains(obs) and info["step"] == 1 and "motion" not in info
 
     def boom(world, pick, place):
         raise RuntimeError("IK exploded")
@@ -106,8 +113,11 @@ def test_truncation_at_max_steps(env, monkeypatch):
 
     env.reset(seed=1)
     monkeypatch.setattr(primitives, "pick_place", lambda world, pick, place: (True, "done"))
-    flags = [env.step(GOOD)[2:4] for _ in range(env.max_steps)]
+    results = [env.step(GOOD) for _ in range(env.max_steps)]
+    flags = [r[2:4] for r in results]
     assert flags == [(False, False)] * (env.max_steps - 1) + [(False, True)]
+    info = results[-1][4]
+    assert info["motion"] == "done" and info["step"] == env.max_steps and info["goals_left"] == 1
 
 
 def test_render_modes():
@@ -130,6 +140,7 @@ def test_unknown_task_lists_valid_names():
         assert name in str(err.value)
 
 
+@pytest.mark.filterwarnings("ignore:.*symmetric and normalized space")  # bounds are in metres
 def test_registered_ids_and_check_env():
     register_envs()
     register_envs()  # idempotent
@@ -163,7 +174,7 @@ def test_oracle_solves_test_seeds(name):
                 steps += 1
                 if terminated or truncated:
                     break
-            assert info["total_reward"] == pytest.approx(total)
+            assert info["total_reward"] == pytest.approx(total) and info["goals_left"] == 0
             totals.append(total)
         assert totals == pytest.approx([1.0] * len(ORACLE_SEEDS)), (name, totals)
         print(f"{name}: {(time.perf_counter() - t0) / len(ORACLE_SEEDS):.2f} s/episode")
@@ -171,5 +182,6 @@ def test_oracle_solves_test_seeds(name):
         e.close()
 
 
-def test_module_exports():
+def test_metadata_and_renderer(env):
     assert etn_env.EtnEnv.metadata == {"render_modes": ["rgb_array"], "render_fps": 4}
+    assert isinstance(env.renderer, str) and env.renderer

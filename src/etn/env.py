@@ -9,14 +9,21 @@ x in [0.25, 0.75], y in [-0.5, 0.5], theta is wrapped to [-pi, pi). The held obj
 by ``place.theta - pick.theta``.
 
 Episodes. ``reset(seed=s)`` rebuilds the identical scene for the same ``s`` (only
-``numpy.random.default_rng(s)`` is used; a reset without a seed draws ``s`` from the
-env's seeded generator and reports it in ``info["seed"]``). The benchmark's convention
-is even seeds for training demonstrations and odd seeds for testing; the env does not
-enforce it. Each ``step`` runs one motion primitive, waits for the scene to settle and
-returns the task's reward *delta* (Ravens' partial credit; an episode's deltas sum to
-its score in [0, 1], and a delta can be negative). ``terminated`` is true when the task
-is done or a motion failed (then the reward is 0 and ``info["failure"]`` says why);
-``truncated`` when ``task.max_steps`` steps were taken.
+``numpy.random.default_rng(s)`` is used, never the global RNG; a reset without a seed
+draws ``s`` from the env's seeded generator and reports it in ``info["seed"]``). The
+benchmark's convention is even seeds for training demonstrations and odd seeds for
+testing; the env does not enforce it. Each ``step`` runs one motion primitive, waits
+for the scene to settle and returns the task's reward *delta* (Ravens' partial credit;
+an episode's deltas sum to its score in [0, 1], and a delta can be negative).
+``terminated`` is true when the task is done or a motion failed (then the reward is 0
+and ``info["failure"]`` says why); ``truncated`` when ``task.max_steps`` steps were taken.
+
+``info`` always has ``task``, ``seed``, ``total_reward`` (the episode's score so far) and
+``step``; after a step also ``motion`` (what the primitive did: "placed", "nothing
+grasped", ...), ``score`` and ``goals_left``, or ``failure``.
+
+:meth:`EtnEnv.oracle_action` gives the expert's action for the current state, drawing its
+random choices from a generator seeded by the episode's seed: same seed, same demo.
 
 Gymnasium ids ``etn/<TaskName>-v0`` (e.g. ``etn/BlockInsertion-v0``) are registered by
 :func:`register_envs`, which ``import etn`` calls.
@@ -33,9 +40,10 @@ import numpy as np
 from gymnasium import spaces
 
 from etn import geometry
-from etn.sim import camera
-from etn.sim.world import World
 from etn.tasks.registry import make_task, task_names
+
+# The simulator (pybullet) is imported when an env is made, so that ``import etn``,
+# which registers the ids, stays light.
 
 ACTION_KEYS = ("pick", "place")
 #: Highest height a heightmap cell can report (the camera clips at the bounds' top), m.
@@ -70,6 +78,11 @@ class EtnEnv(gymnasium.Env):
         self.task_name = self.task.name
         self.max_steps = int(self.task.max_steps)
         self.render_mode = render_mode
+        from etn.sim.camera import RENDERER
+        from etn.sim.world import World
+
+        #: Identifies the observation renderer (stored with demonstrations).
+        self.renderer = RENDERER
         self.world = World(hz=hz, effector=self.task.effector)
         self._bounds = geometry.BOUNDS.astype(np.float32)
         rows, cols = geometry.HEIGHTMAP_SHAPE
@@ -106,14 +119,15 @@ class EtnEnv(gymnasium.Env):
         if self._last is None:
             raise RuntimeError("call reset() before step()")
         pick, place = parse_action(action)
-        failure = self._run_primitive(pick, place)
+        ok, motion = self._run_primitive(pick, place)
         self._steps += 1
-        if failure is None:
+        if ok:
             self.world.settle()
             reward, details = self.task.reward(self.world)
+            details = {"motion": motion, "score": details["score"], "goals_left": details["goals_left"]}
             terminated = self.task.done()
         else:
-            reward, details, terminated = 0.0, {"failure": failure}, True
+            reward, details, terminated = 0.0, {"failure": motion}, True
         truncated = self._steps >= self.max_steps
         return self._observe(), float(reward), bool(terminated), bool(truncated), self._info(**details)
 
@@ -132,7 +146,7 @@ class EtnEnv(gymnasium.Env):
         if self.render_mode != "rgb_array":
             return None
         if self._last is None:
-            self._last = camera.render(self.world)
+            self._observe()
         return self._last["color"].copy()
 
     def close(self):
@@ -141,17 +155,19 @@ class EtnEnv(gymnasium.Env):
             self.world.close()
 
     # ------------------------------------------------------------------ internals
-    def _run_primitive(self, pick, place) -> str | None:
-        """Run the task's primitive; the failure reason, or ``None`` on success."""
+    def _run_primitive(self, pick, place) -> tuple[bool, str]:
+        """Run the task's primitive: (ok, what happened or why it failed)."""
         from etn.sim import primitives
 
         try:
             ok, reason = getattr(primitives, self.task.primitive)(self.world, pick, place)
         except Exception as err:  # a broken motion must end the episode, not the caller
-            return f"{type(err).__name__}: {err}"
-        return None if ok else str(reason or "motion failed")
+            return False, f"{type(err).__name__}: {err}"
+        return bool(ok), str(reason or ("done" if ok else "motion failed"))
 
     def _observe(self) -> dict[str, np.ndarray]:
+        from etn.sim import camera
+
         self._last = camera.render(self.world)
         return {
             "color": self._last["color"].copy(),

@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import io
+import os
+import sys
 
-import data_fake_env
 import pytest
 from rich.console import Console
 
 from etn.bench import sim
 from etn.data.demos import format_summary
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # for data_fake_env, any import mode
+import data_fake_env  # noqa: E402
 
 
 def test_bench_sim_numbers_and_table():

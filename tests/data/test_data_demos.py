@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import data_fake_env
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # for data_fake_env, any import mode
+import data_fake_env  # noqa: E402
 from etn.data import demos
 from etn.data.episodes import DatasetError, EpisodeDir, load_episode
 

@@ -90,16 +90,33 @@ def test_move_budget_exhaustion_returns_reason(world):
 
 
 def test_reach_whole_workspace(world):
-    """Top-down at any height in 0..0.3 m over a grid including the corners, at wrist angles
-    across the range pick_place uses."""
+    """Top-down at heights 0..0.32 m (the travel height) over a grid including the corners,
+    at wrist angles across the range pick_place uses."""
     world.reset()
     robot = world.robot
     misses = []
     for x in np.linspace(0.25, 0.75, 5):
         for y in np.linspace(-0.5, 0.5, 5):
-            for z in (0.0, 0.15, 0.3):
+            for z in (0.0, 0.15, 0.3, TRAVEL_Z):
                 for j7 in (-2.7, 0.0, 2.7):
                     yaw = robot.wrist_angle((x, y), 0.0) - j7
                     if not robot.reachable((x, y, z), yaw):
                         misses.append((x, y, z, j7))
     assert misses == []
+
+
+def test_robot_is_above_the_view_at_home_and_after_a_pick_place(world):
+    def lowest_over_workspace():
+        p, low = world.p, np.inf
+        for body in (world.robot.body, world.effector.cup):
+            for link in range(-1, p.getNumJoints(body)):
+                lo, hi = p.getAABB(body, link)
+                if hi[0] > 0.25 and lo[0] < 0.75 and hi[1] > -0.5 and lo[1] < 0.5:
+                    low = min(low, lo[2])
+        return low
+
+    world.reset()
+    assert lowest_over_workspace() > 0.28
+    box(world, (0.02, 0.02, 0.02), (0.5, 0.1))
+    assert world.pick_place((0.5, 0.1, 0.0), (0.7, -0.4, 1.0))[0]
+    assert lowest_over_workspace() > 0.28

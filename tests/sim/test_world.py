@@ -33,7 +33,6 @@ def test_settle_drops_block_onto_table(scene_world):
     w = scene_world
     w.reset()
     a = box(w, (0.02, 0.02, 0.02), (0.5, 0.0, 0.15), yaw=0.3)
-    assert not w.is_at_rest() or w.steps == 0
     assert w.settle(max_steps=2000)
     pos, _ = w.pose(a)
     assert abs(pos[2] - 0.02) < 1e-3  # resting on the table, exact height

@@ -9,7 +9,7 @@ import pytest
 from tasks_helpers import body_poses, build, scene_world
 
 from etn.sim import shapes
-from etn.tasks import TASKS, make_task, task_names
+from etn.tasks import TASKS, make_task, task_class, task_names
 from etn.tasks.base import Task, footprint_radius
 
 ALL = task_names()
@@ -29,7 +29,7 @@ def test_registry_names_and_limits():
                       "stack-block-pyramid": 12}
     for name in ALL:
         task = make_task(name)
-        assert isinstance(task, Task) and task.name == name
+        assert isinstance(task, Task) and task.name == name and type(task) is task_class(name)
         assert task.effector == "suction" and task.primitive == "pick_place"
     assert set(TASKS) == set(ALL)
 
@@ -37,6 +37,8 @@ def test_registry_names_and_limits():
 def test_unknown_task_lists_valid_names():
     with pytest.raises(ValueError) as err:
         make_task("block-insertionn")
+    with pytest.raises(ValueError):
+        make_task(None)
     message = str(err.value)
     assert "block-insertionn" in message
     for name in ALL:

@@ -259,7 +259,7 @@ def measure(
         loss = _losses(models, obs, labels)
         loss.backward()
         opt.step()
-        losses.append(float(loss))
+        losses.append(float(loss.detach()))
 
     with _Memory(dev) as mem:
         row["step_s"], row["step_cpu_s"], row["repeats"] = _timed(step, dev, max(warmup, 1), repeats, budget_s)

@@ -57,7 +57,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from etn.geometry import BOUNDS, HEIGHTMAP_SHAPE, PIXEL_SIZE
+from etn.geometry import BOUNDS, PIXEL_SIZE
 
 __all__ = [
     "FORMAT_VERSION",

@@ -1,6 +1,6 @@
 """A picture of one stored episode: colour and height maps per step with the actions on them.
 
-Each observation is drawn as a pair (colour | height) in the heightmap frame:
+Each observation is drawn as a pair (colour | height in grey) in the heightmap frame:
 rows run along world +y (downwards on the page), columns along world +x. The
 pick is a circle (with a tick for the tool yaw); the place is an arrow from the
 place point along the place yaw theta, with a dashed line from the pick. The

@@ -39,8 +39,9 @@ from etn.nn.correlation import correlate
 from etn.nn.resnet import HourglassResNet
 from etn.nn.rotate import lift, rotate
 
-#: Pick head init gain: initial pick logits have a std of ~0.03-0.1 (loss ~ln(H W)) and, in a
-#: 25-step single-sample check, learn ~3x faster than with 10x smaller heads.
+#: Pick head init gain (weight std = gain / sqrt(width)): initial pick logits have a std of
+#: ~0.03-0.1, so the loss starts at ~ln(H W). In a 25-step single-sample check (lite, lr 1e-4)
+#: head stds of 0.01 / 0.1 / 1.0 took the loss from 10.8 to 10.1 / 6.1 / 3.8.
 PICK_HEAD_GAIN = 2.0
 
 

@@ -39,6 +39,8 @@ from etn.sim.world import TABLE_RGBA
 #: Table colour as uint8 rgb, painted where no body is drawn.
 TABLE_RGB = np.round(np.asarray(TABLE_RGBA[:3]) * 255).astype(np.uint8)
 
+#: Identifies how observations are drawn (recorded with demonstrations).
+RENDERER = "etn.sim.camera/orthographic-tinyrenderer-v1"
 #: Height of the camera above the table (m). Any value above the bounds works
 #: for an orthographic camera; it only moves the clipping planes.
 EYE_HEIGHT = 1.0

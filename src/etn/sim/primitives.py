@@ -15,7 +15,8 @@ Sequence
    a fixed body), release and stop there: ``(True, "nothing grasped")``.
 4. Move above the place with the place's tool yaw, so the object turns by
    ``place.theta - pick.theta``; descend until the *held object* touches
-   something (fast to just above the surfaces under its footprint, then slowly),
+   something (fast to just above the highest surface under its footprint, then
+   slowly, down to the table if need be: into a fixture, for instance),
    release and rise back to ``TRAVEL_Z``, where the robot is out of view.
 
 Yaw: the cup is round, so only the yaw *change* matters. Both hand yaws are
@@ -45,7 +46,7 @@ CONTACT_SPEED = 0.1
 LIFT_SPEED = 1.0
 #: The fast approach ends this far (m) above the highest surface found below.
 APPROACH = 0.01
-#: The slow contact search goes at most this far (m) below the surface found.
+#: The slow contact search goes at most this far (m) below the table.
 OVERSHOOT = 0.02
 #: Step budget of one motion (at 480 Hz: 2.5 s of simulated time).
 MOVE_BUDGET = 1200
@@ -75,15 +76,12 @@ def pick_place(world, pick, place) -> tuple[bool, str]:
         _retreat(robot)
         return False, reason
 
-    steps = [
-        lambda: robot.move_tip((px, py, TRAVEL_Z), pick_yaw, speed=TRANSFER_SPEED,
-                               max_steps=MOVE_BUDGET),
-        lambda: _descend(world, (px, py), pick_yaw, hang=0.0),
-    ]
-    for motion in steps:
-        ok, reason = motion()
-        if not ok:
-            return fail(f"pick: {reason}")
+    ok, reason = robot.move_tip((px, py, TRAVEL_Z), pick_yaw, speed=TRANSFER_SPEED,
+                                max_steps=MOVE_BUDGET)
+    if ok:
+        ok, reason = _descend(world, (px, py), pick_yaw, hang=0.0)
+    if not ok:
+        return fail(f"pick: {reason}")
     cup.activate()
     ok, reason = robot.move_tip((px, py, TRAVEL_Z), pick_yaw, speed=LIFT_SPEED, max_steps=MOVE_BUDGET)
     if not ok:
@@ -166,7 +164,9 @@ def _descend(world, xy, yaw: float, hang: float) -> tuple[bool, str]:
                                 max_steps=MOVE_BUDGET, until=cup.detect_contact)
     if not ok or reason == "stopped":
         return ok, reason
-    bottom = surface + hang - OVERSHOOT
+    # Down to the table, not just below the surface found: a held block may have to
+    # go into a fixture whose walls are what the rays hit.
+    bottom = hang - OVERSHOOT
     ok, reason = robot.move_tip((xy[0], xy[1], bottom), yaw, speed=CONTACT_SPEED,
                                 max_steps=MOVE_BUDGET, until=cup.detect_contact)
     if ok and reason != "stopped":

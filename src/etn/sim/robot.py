@@ -55,14 +55,17 @@ SCALE = 1.25
 ARM_JOINTS = tuple(range(7))
 HAND_LINK = 8
 FINGER_LINKS = (9, 10)
-#: Torque limits of the Panda's joints (N m), from the URDF.
-FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
+#: Joint torque limits (N m): the URDF's (87, 12) times SCALE**2, since the scaled
+#: links keep their masses but get longer levers (gravity and inertial torques grow).
+FORCES = tuple(f * SCALE**2 for f in (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0))
 #: Home: tool tip over the near middle of the workspace, high above the camera's near plane.
 HOME_TIP = (0.35, 0.0, 0.45)
 HOME_YAW = math.pi / 4  # j7 = 0 over the base's centre line
 #: Default speeds: ~1 m/s transfers; descents are slower (set by callers).
 SPEED = 1.0
-YAW_SPEED = 3.0  # rad/s
+ACCEL = 10.0  # m/s^2: smooth starts and stops keep the joint torques within limits
+YAW_SPEED = 4.0  # rad/s
+YAW_ACCEL = 30.0  # rad/s^2
 #: A move has arrived when the tip is this close to the target (m) and yaw (rad).
 ARRIVE_TOL = 0.002
 ARRIVE_YAW_TOL = 0.02
@@ -155,12 +158,18 @@ class Panda:
             self.p.resetJointState(self.body, j, float(v))
         self.command(q)
 
-    def command(self, q) -> None:
-        """POSITION_CONTROL targets (7,) for the arm joints."""
+    def command(self, q, qd=None) -> None:
+        """POSITION_CONTROL targets (7,) for the arm joints, with feed-forward velocities ``qd``.
+
+        PyBullet's position motor drives the velocity towards ``qd`` (default 0), so
+        without the path's own velocity a moving arm lags centimetres behind.
+        """
         self.target_q = np.asarray(q, dtype=np.float64)
+        qd = np.zeros(7) if qd is None else np.asarray(qd, dtype=np.float64)
         self.p.setJointMotorControlArray(
             self.body, ARM_JOINTS, self.p.POSITION_CONTROL, targetPositions=self.target_q.tolist(),
-            forces=FORCES, positionGains=[0.3] * 7, velocityGains=[1.0] * 7)
+            targetVelocities=qd.tolist(), forces=FORCES, positionGains=[0.3] * 7,
+            velocityGains=[1.0] * 7)
 
     def tip_pose(self) -> tuple[np.ndarray, float, float]:
         """Tool tip (xyz (3,) m), hand yaw (rad) and tool tilt from vertical (rad), from the arm's state."""
@@ -186,7 +195,8 @@ class Panda:
 
     # ---------------------------------------------------------------- motion
     def move_tip(self, target, yaw: float, speed: float = SPEED, yaw_speed: float = YAW_SPEED,
-                 max_steps: int = 2000, until=None, tol: float = ARRIVE_TOL) -> tuple[bool, str]:
+                 accel: float = ACCEL, max_steps: int = 2000, until=None,
+                 tol: float = ARRIVE_TOL) -> tuple[bool, str]:
         """Move the tool tip along a straight line to ``target`` (m) with hand yaw ``yaw``.
 
         The line starts at the last commanded waypoint (or the actual tip if the
@@ -210,22 +220,28 @@ class Panda:
             # lag does not bend the new line (e.g. a descent after an approach).
             start, start_yaw = self.cmd_tip, self.cmd_yaw
         dyaw = self._yaw_change(start, start_yaw, target, yaw)
-        dt = 1.0 / self.world.hz
-        n = int(math.ceil(max(np.linalg.norm(target - start) / (speed * dt),
-                              abs(dyaw) / (yaw_speed * dt), 1.0)))
+        # Path parameter u in [0, 1]: its speed and acceleration limits are the
+        # tightest of the linear and the angular ones.
+        dist = float(np.linalg.norm(target - start))
+        u_speed = min(speed / max(dist, 1e-9), yaw_speed / max(abs(dyaw), 1e-9))
+        u_accel = min(accel / max(dist, 1e-9), YAW_ACCEL / max(abs(dyaw), 1e-9))
+        profile = trapezoid(u_speed, u_accel, 1.0 / self.world.hz)
+        n = len(profile)
         if n > max_steps:
             return False, f"move of {n} steps exceeds the budget of {max_steps}"
         if not self.reachable(target, start_yaw + dyaw):
             return False, f"target {np.round(target, 3).tolist()} yaw {yaw:.2f} is out of reach"
         q = self.target_q
         for i in range(1, max_steps + 1):
-            s = min(i / n, 1.0)
             if i <= n:
+                s = profile[i - 1]
                 self.cmd_tip, self.cmd_yaw = start + s * (target - start), start_yaw + s * dyaw
                 pos, rot = self.hand_target(self.cmd_tip, self.cmd_yaw)
-                _, q = self.kin.solve(pos, rot, q, rest=self.rest_pose(self.cmd_tip, self.cmd_yaw),
-                                      iterations=20)
-                self.command(q)
+                _, q_next = self.kin.solve(pos, rot, q, rest=self.rest_pose(self.cmd_tip, self.cmd_yaw),
+                                           iterations=20)
+                # Feed-forward velocity of the path; zero at the last waypoint (stop there).
+                self.command(q_next, (q_next - q) * self.world.hz if i < n else None)
+                q = q_next
             self.world.step()
             if until is not None and until():
                 return True, "stopped"
@@ -249,6 +265,22 @@ class Panda:
         j7_now = self.joints()[6]
         dyaw = (self.base_heading(target) - self.base_heading(start)) - (j7_end - j7_now)
         return dyaw + _wrap(yaw - start_yaw - dyaw)
+
+
+def trapezoid(speed: float, accel: float, dt: float) -> np.ndarray:
+    """Samples (n,) every ``dt`` of a 0 -> 1 motion with a trapezoidal (or triangular) velocity
+    profile of peak ``speed`` and acceleration ``accel`` (per second); the last sample is 1."""
+    t_acc = speed / accel
+    if accel * t_acc**2 > 1.0:  # never reaches full speed: triangle
+        t_acc = math.sqrt(1.0 / accel)
+        speed = accel * t_acc
+    t_total = 2 * t_acc + (1.0 - accel * t_acc**2) / speed
+    t = np.minimum(np.arange(1, int(math.ceil(t_total / dt)) + 1) * dt, t_total)
+    s = np.where(t < t_acc, 0.5 * accel * t**2,
+                 np.where(t > t_total - t_acc, 1.0 - 0.5 * accel * (t_total - t) ** 2,
+                          0.5 * accel * t_acc**2 + speed * (t - t_acc)))
+    s[-1] = 1.0
+    return np.clip(s, 0.0, 1.0)
 
 
 def _wrap(a: float) -> float:

@@ -1,6 +1,16 @@
-"""Benchmark tasks: scenes, goals and metrics, oracles (see ``etn.tasks.base``)."""
+"""Benchmark tasks: scenes, goals and metrics, oracles (see ``etn.tasks.base``).
 
-from etn.tasks.base import Goal, Task
-from etn.tasks.registry import TASKS, make_task, task_names
+``make_task(name)`` builds one; ``task_names()`` lists them without importing the simulator.
+"""
 
-__all__ = ["Goal", "Task", "TASKS", "make_task", "task_names"]
+from etn.tasks.registry import TASKS, make_task, task_class, task_names
+
+__all__ = ["Goal", "Task", "TASKS", "make_task", "task_class", "task_names"]
+
+
+def __getattr__(name):  # Goal and Task import the simulator, so load them on first use
+    if name in ("Goal", "Task"):
+        from etn.tasks import base
+
+        return getattr(base, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

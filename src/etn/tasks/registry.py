@@ -1,15 +1,15 @@
-"""Task names -> task classes."""
+"""Task names -> task classes, imported on demand (so listing names imports no simulator)."""
 
 from __future__ import annotations
 
-from etn.tasks.align_box_corner import AlignBoxCorner
-from etn.tasks.base import Task
-from etn.tasks.block_insertion import BlockInsertion
-from etn.tasks.place_red_in_green import PlaceRedInGreen
-from etn.tasks.stack_block_pyramid import StackBlockPyramid
+import importlib
 
-TASKS: dict[str, type[Task]] = {
-    cls.name: cls for cls in (BlockInsertion, PlaceRedInGreen, AlignBoxCorner, StackBlockPyramid)
+#: Task name -> "module:Class" of its implementation.
+TASKS: dict[str, str] = {
+    "block-insertion": "etn.tasks.block_insertion:BlockInsertion",
+    "place-red-in-green": "etn.tasks.place_red_in_green:PlaceRedInGreen",
+    "align-box-corner": "etn.tasks.align_box_corner:AlignBoxCorner",
+    "stack-block-pyramid": "etn.tasks.stack_block_pyramid:StackBlockPyramid",
 }
 
 
@@ -18,9 +18,14 @@ def task_names() -> list[str]:
     return list(TASKS)
 
 
-def make_task(name: str) -> Task:
+def task_class(name: str):
+    """The :class:`etn.tasks.base.Task` subclass of ``name``; ``ValueError`` listing the valid names."""
+    if not isinstance(name, str) or name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(TASKS)}")
+    module, _, cls = TASKS[name].partition(":")
+    return getattr(importlib.import_module(module), cls)
+
+
+def make_task(name: str):
     """A fresh task object for ``name``; ``ValueError`` listing the valid names otherwise."""
-    try:
-        return TASKS[name]()
-    except (KeyError, TypeError):
-        raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(TASKS)}") from None
+    return task_class(name)()

@@ -1,0 +1,74 @@
+"""The deployment API: load a run, act in world coordinates, reject bad input clearly."""
+
+import numpy as np
+import pytest
+
+from etn import geometry
+from etn.config import TrainConfig
+from etn.train import train
+
+
+@pytest.fixture(scope="module")
+def run_dir(bi_demos, tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "policy"
+    train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), steps=1), progress=False)
+    return out
+
+
+def _obs():
+    return {
+        "color": np.zeros((320, 160, 3), np.uint8),
+        "depth": np.zeros((320, 160), np.float32),
+        "pixel_size": geometry.PIXEL_SIZE,
+        "bounds": geometry.BOUNDS.copy(),
+    }
+
+
+def test_act_returns_world_poses_inside_the_workspace(run_dir):
+    import etn
+
+    policy = etn.load_policy(run_dir, device="cpu")
+    action = policy.act(_obs())
+    assert set(action) == {"pick", "place"}
+    for key in ("pick", "place"):
+        x, y, theta = action[key]
+        assert geometry.in_workspace((x, y)) and -np.pi <= theta < np.pi
+
+
+def test_policy_import_does_not_load_the_simulator(run_dir):
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, etn; p = etn.load_policy(sys.argv[1], device='cpu'); "
+        "assert 'pybullet' not in sys.modules, 'pybullet was imported'"
+    )
+    subprocess.run([sys.executable, "-c", code, str(run_dir)], check=True)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda o: o.update(color=np.zeros((160, 320, 3), np.uint8)), "'color' must have shape"),
+        (lambda o: o.update(color=np.zeros((320, 160, 3), np.float32)), "'color' must be uint8"),
+        (lambda o: o.update(depth=np.zeros((320, 160, 1), np.float32)), "'depth' must have shape"),
+        (lambda o: o["depth"].__setitem__((3, 4), np.nan), "NaN"),
+        (lambda o: o.update(pixel_size=0.005), "pixel_size"),
+        (lambda o: o.pop("depth"), "missing 'depth'"),
+    ],
+)
+def test_bad_observations_raise_clear_value_errors(run_dir, change, message):
+    import etn
+
+    policy = etn.load_policy(run_dir, device="cpu")
+    obs = _obs()
+    change(obs)
+    with pytest.raises(ValueError, match=message):
+        policy.act(obs)
+
+
+def test_missing_run_is_a_clear_error(tmp_path):
+    import etn
+
+    with pytest.raises(ValueError, match="no run folder or checkpoint"):
+        etn.load_policy(tmp_path / "nope")

@@ -1,0 +1,83 @@
+"""Training end to end on a real demonstration: it learns, it resumes after a kill, it refuses mix-ups."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from etn.checkpoint import list_checkpoints, read_checkpoint
+from etn.config import TrainConfig
+from etn.data.episodes import EpisodeDir
+from etn.train import train
+
+
+def _losses(run):
+    return [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_a_few_steps_on_one_demo_learn_the_pick(bi_demos, tmp_path):
+    import etn
+
+    out = tmp_path / "run"
+    config = TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), steps=20, augment=False)
+    train(config, progress=False)
+    records = [r for r in _losses(out) if "loss" in r]
+    assert records[-1]["loss"] < 0.8 * records[0]["loss"], records
+    # the policy now picks the demonstrated object (within 5 cells = 1.6 cm of the demo's pick)
+    ep = EpisodeDir(bi_demos)[0]
+    policy = etn.load_policy(out, device="cpu")
+    plan = policy.plan({"color": ep.color[0], "depth": ep.depth[0]})
+    true_uv = policy.coder.pixel(ep.pick[0][:2])
+    assert np.abs(np.subtract(plan["pick_uv"], true_uv)).max() <= 5, (plan["pick_uv"], true_uv)
+
+
+def _train_cmd(data, out, steps, save_every):
+    return [
+        sys.executable, "-m", "etn.cli", "train", "block-insertion", "--data", str(data), "--out", str(out),
+        "--steps", str(steps), "--save-every", str(save_every), "--seed", "3",
+    ]
+
+
+def _params(path):
+    tensors, _ = read_checkpoint(path)
+    return {k: v for k, v in tensors.items() if k.startswith("model/")}
+
+
+def test_killed_run_resumes_and_matches_an_uninterrupted_one(bi_demos, tmp_path):
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    subprocess.run(_train_cmd(bi_demos, whole, 4, 2), check=True, capture_output=True)
+    proc = subprocess.Popen(_train_cmd(bi_demos, cut, 4, 1), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and not any(s >= 2 for s, _ in list_checkpoints(cut)):
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = [s for s, _ in list_checkpoints(cut)]
+    assert done and max(done) < 4, f"the run was not cut short: {done}"
+    result = subprocess.run(_train_cmd(bi_demos, cut, 4, 1), check=True, capture_output=True, text=True)
+    summary = result.stdout.strip().splitlines()[-1]
+    assert f"resumed_from={max(done)}" in summary, summary
+    a, b = _params(whole / "ckpt-0000004.safetensors"), _params(cut / "ckpt-0000004.safetensors")
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+
+
+def test_a_run_folder_refuses_a_different_run(bi_demos, tmp_path):
+    out = tmp_path / "run"
+    train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), steps=1), progress=False)
+    with pytest.raises(ValueError, match="differs in: agent"):
+        train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), steps=1, agent="transporter"),
+              progress=False)
+
+
+def test_more_demos_than_stored_is_a_clear_error(bi_demos, tmp_path):
+    with pytest.raises(ValueError, match="holds 1 episodes, but 5 were requested"):
+        train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(tmp_path / "r"), demos=5),
+              progress=False)
