@@ -63,6 +63,25 @@ def test_same_seed_same_observation_and_oracle(env):
     assert np.array_equal(obs4["depth"], obs5["depth"])
 
 
+def test_oracle_episode_is_reproducible(env):
+    def episode():
+        obs, _ = env.reset(seed=11)
+        actions, rewards = [], []
+        for _ in range(env.max_steps):
+            action = env.oracle_action()
+            obs, reward, terminated, truncated, _ = env.step(action)
+            actions.append(action)
+            rewards.append(reward)
+            if terminated or truncated:
+                break
+        return actions, rewards, obs
+
+    (a1, r1, o1), (a2, r2, o2) = episode(), episode()
+    assert r1 == r2 and sum(r1) == pytest.approx(1.0)
+    assert all(np.array_equal(x[k], y[k]) for x, y in zip(a1, a2) for k in ("pick", "place"))
+    assert all(np.array_equal(o1[k], o2[k]) for k in o1)
+
+
 @pytest.mark.parametrize("action, words", [
     ({"pick": (0.5, 0.0, 0.0)}, ["missing ['place']"]),
     ({**GOOD, "push": (0, 0, 0)}, ["unexpected ['push']"]),

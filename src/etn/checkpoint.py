@@ -15,15 +15,15 @@ hyper-parameters and the numpy generator state as JSON. Writes are atomic
 from __future__ import annotations
 
 import json
-import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
+
+from etn.io import atomic_target
 
 CKPT_PATTERN = re.compile(r"^ckpt-(\d{7})\.safetensors$")
 
@@ -46,25 +46,6 @@ def list_checkpoints(run_dir: str | Path) -> list[tuple[int, Path]]:
             if m:
                 found.append((int(m.group(1)), p))
     return sorted(found)
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def learnable_state(model: torch.nn.Module) -> dict[str, torch.Tensor]:
@@ -100,17 +81,8 @@ def save_checkpoint(
         meta["rng_numpy"] = json.dumps(rng.bit_generator.state)
     if extra:
         meta["extra"] = json.dumps(extra)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_target(path) as tmp:
         save_file(tensors, tmp, metadata=meta)
-        with open(tmp, "rb") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 

@@ -21,18 +21,10 @@ bench_app = typer.Typer(help="Benchmarks (not tests): simulator, models, learnin
 app.add_typer(bench_app, name="bench")
 
 
-def summary_line(**fields) -> str:
-    """One line of ``key=value`` pairs; floats get 4 significant digits."""
-    parts = []
-    for key, value in fields.items():
-        if isinstance(value, float):
-            value = f"{value:.4g}"
-        parts.append(f"{key}={value}")
-    return " ".join(parts)
-
-
 def _emit(**fields) -> None:
-    typer.echo(summary_line(**fields))
+    from etn.io import summary_line
+
+    typer.echo(summary_line(fields))
 
 
 def _fail(message: str) -> None:
@@ -222,8 +214,9 @@ def bench_learn(
     demos: str = typer.Option("1,10", help="comma-separated numbers of demonstrations"),
     agents: str = typer.Option("equivariant,transporter", help="comma-separated agents"),
     steps: int = typer.Option(200, min=1, help="SGD steps per run"),
-    eval_every: int = typer.Option(50, min=1, help="evaluate every K steps"),
-    eval_episodes: int = typer.Option(100, min=1, help="test episodes per evaluation"),
+    eval_every: int = typer.Option(50, min=1, help="evaluate on validation seeds every K steps"),
+    eval_episodes: int = typer.Option(20, min=1, help="validation episodes per periodic evaluation"),
+    test_episodes: int = typer.Option(100, min=1, help="test episodes for the best checkpoint"),
     batch_size: int = typer.Option(1, min=1),
     size: str = typer.Option("lite", help="network size"),
     root: Path = typer.Option(Path("bench-learn"), help="folder for demos and runs"),
@@ -236,12 +229,12 @@ def bench_learn(
 
     try:
         cells = run(tasks.split(","), [int(d) for d in demos.split(",")], agents.split(","), steps, eval_every,
-                    eval_episodes, root=root, batch_size=batch_size, size=size, seed=seed, device=device,
+                    eval_episodes, test_episodes=test_episodes, root=root, batch_size=batch_size, size=size, seed=seed, device=device,
                     workers=workers)
     except ValueError as err:
         _fail(str(err))
     _emit(command="bench-learn", cells=len(cells),
-          **{f"{c.task}/{c.agent}/{c.demos}": round(100 * c.best_reward, 1) for c in cells})
+          **{f"{c.task}/{c.agent}/{c.demos}": round(100 * c.test_reward, 1) for c in cells})
 
 
 @app.command()

@@ -30,6 +30,9 @@ class TrainConfig:
     device: str = "auto"
     eval_every: int = 0
     eval_episodes: int = 10
+    #: periodic evaluations use odd seeds from here (validation), apart from the
+    #: test seeds 1, 3, 5, ... that `etn evaluate` reports on
+    eval_seed_start: int = 10001
     save_every: int = 0
     gripper: bool = False
     n_rotations: int = 36
@@ -37,7 +40,7 @@ class TrainConfig:
     version: int = field(default=1)
 
     #: fields that may differ when a run is resumed (they do not change the model or data)
-    RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "save_every", "device", "out")
+    RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "eval_seed_start", "save_every", "device", "out")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -51,7 +54,7 @@ class TrainConfig:
         return cls(**data)
 
     def save(self, path: str | Path) -> None:
-        from etn.checkpoint import atomic_write_text
+        from etn.io import atomic_write_text
 
         atomic_write_text(Path(path), json.dumps(self.to_dict(), indent=2, sort_keys=True) + "\n")
 

@@ -5,7 +5,10 @@ last checkpoint if the run folder has one, then loop over SGD steps. Each step
 draws a batch of augmented samples, computes the pick / angle / place
 cross-entropies and takes an Adam step. Every ``save_every`` steps a checkpoint
 is written atomically; every ``eval_every`` steps the policy is rolled out on
-test seeds and the score is logged, so the learning curve is recorded.
+seeds and the score is logged, so the learning curve is recorded. Those are
+*validation* seeds (odd seeds from ``eval_seed_start``), so choosing the best
+checkpoint never peeks at the test seeds (1, 3, 5, ...) that ``etn evaluate``
+reports on.
 
 Run folder layout::
 
@@ -124,7 +127,8 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
             from etn.evaluate import evaluate_agent
 
             agent.eval()
-            result = evaluate_agent(agent, coder, config.task, config.eval_episodes, device, progress=False)
+            result = evaluate_agent(agent, coder, config.task, config.eval_episodes, device, progress=False,
+                                    seed_start=config.eval_seed_start)
             agent.train()
             record = {"step": step, "eval/mean_reward": result["mean_reward"], "eval/solved": result["solved"]}
             _append_jsonl(metrics_path, record)
@@ -150,7 +154,7 @@ def _truncate_metrics(path: Path, step: int) -> None:
     """Drop records logged after ``step`` by a run that was killed before its next checkpoint."""
     if not path.exists():
         return
-    from etn.checkpoint import atomic_write_text
+    from etn.io import atomic_write_text
 
     kept = []
     for line in path.read_text().splitlines():

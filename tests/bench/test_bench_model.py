@@ -1,4 +1,4 @@
-"""The model benchmark's plumbing: rows, ratios, memory, the isolated worker and the table."""
+"""The model benchmark's plumbing: rows, ratios, memory, interleaving, errors and the table."""
 
 import math
 
@@ -11,6 +11,16 @@ from etn.bench import model as bench
 from etn.models.config import ModelConfig
 from etn.models.place import EquivariantPlace
 from etn.models.transporter import TransporterPick, TransporterPickRotated, TransporterPlace
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    # Tiny tensors gain nothing from intra-op threads, and on a loaded machine OpenMP's
+    # spin-waiting made these tests ~10x slower with 2 threads than with 1.
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
 
 
 def _tiny_models(name, size="lite", config=None):
@@ -29,18 +39,21 @@ def test_run_rows_ratios_and_initial_losses(monkeypatch):
     monkeypatch.setattr(registry, "build_models", _tiny_models)
     rows = bench.run(
         sizes=("lite",), agents=("transporter", "equivariant-place"), device="cpu",
-        repeats=1, warmup=0, batches=(1, 2), isolate=False, shape=(32, 32),
+        repeats=1, warmup=0, batches=(1, 2), shape=(32, 32),
     )
+    # size-major, then batch, then the agents side by side
     assert [(r["agent"], r["batch"]) for r in rows] == [
-        ("transporter", 1), ("transporter", 2), ("equivariant-place", 1), ("equivariant-place", 2)
+        ("transporter", 1), ("equivariant-place", 1), ("transporter", 2), ("equivariant-place", 2)
     ]
     hw = 32 * 32
     for r in rows:
         assert r["params"] > 0 and r["step_s"] > 0 and r["step_cpu_s"] >= 0 and r["train_mb"] >= 0
         assert r["repeats"] == 1 and r["shape"] == [32, 32]
-        # pick over H*W plus place over 36*H*W, both near-uniform at initialisation
-        assert abs(r["first_loss"] - math.log(hw) - math.log(36 * hw)) < 1.0
         assert ("act_s" in r) == (r["batch"] == 1)
+        if r["batch"] == 1:  # untrained: pick over H*W plus place over 36*H*W, both near-uniform
+            assert abs(r["first_loss"] - math.log(hw) - math.log(36 * hw)) < 1.0
+        else:
+            assert r["first_loss"] is None
     by = {(r["agent"], r["batch"]): r for r in rows}
     assert by["transporter", 2]["vs_transporter"] == 1.0
     assert by["equivariant-place", 2]["vs_transporter"] == pytest.approx(
@@ -61,37 +74,43 @@ def test_gripper_loss_and_act_use_all_angle_channels():
     assert bench._baseline("equivariant-gripper") == "transporter-gripper"
 
 
-def test_isolated_worker_measures_a_real_agent():
+def test_real_agents_side_by_side_with_memory():
     rows = bench.run(
-        sizes=("lite",), agents=("equivariant",), device="cpu", repeats=1, warmup=0, batches=(1,), shape=(32, 32)
+        sizes=("lite",), agents=("equivariant", "equivariant-c4"), device="cpu", repeats=2, warmup=0,
+        batches=(1,), shape=(32, 32),
     )
-    (r,) = rows
-    assert "error" not in r, r
-    assert r["params"] == sum(
-        p.numel() for m in registry.build_models("equivariant", "lite").values() for p in m.parameters()
-    )
-    assert r["train_mb"] > 0 and r["act_mb"] >= 0 and r["memory_exact"]
+    for r in rows:
+        assert "error" not in r, r
+        assert r["repeats"] == 2 and r["act_s"] > 0
+        assert r["params"] == sum(
+            p.numel() for m in registry.build_models(r["agent"], "lite").values() for p in m.parameters()
+        )
+        # Activations and gradients of a step take memory; the resident part is 12 bytes/param.
+        assert r["step_mb"] > 0 and r["train_mb"] == pytest.approx(r["step_mb"] + 12 * r["params"] / 2**20)
+    assert rows[1]["params"] < rows[0]["params"]  # C4 is smaller than C6 at equal field counts
 
 
-def test_errors_are_rows_and_the_table_renders(monkeypatch):
-    def broken(name, size="lite", config=None):
+def test_failing_agents_become_error_rows_and_the_table_renders(monkeypatch):
+    monkeypatch.setattr(registry, "build_models", _tiny_models)
+
+    def broken(self, obs, labels):
         raise RuntimeError("out of memory (simulated)")
 
-    monkeypatch.setattr(registry, "build_models", broken)
-    with pytest.raises(RuntimeError):
-        bench.measure("transporter", "lite", 1)
+    monkeypatch.setattr(bench._Agent, "train_step", broken)
+    (row,) = bench.run(sizes=("lite",), agents=("transporter",), device="cpu", repeats=1, warmup=0,
+                       batches=(1,), shape=(32, 32))
+    assert "out of memory" in row["error"] and row["act_s"] > 0 and row["vs_transporter"] is None
     ok = {"agent": "transporter", "size": "lite", "batch": 1, "device": "cpu", "params": 10, "step_s": 1.0,
-          "step_cpu_s": 2.0, "repeats": 3, "train_mb": 5.0, "first_loss": 25.0, "vs_transporter": 1.0,
-          "act_s": 0.5, "act_mb": 1.0, "memory_exact": True, "shape": [320, 160]}
-    err = {"agent": "equivariant", "size": "lite", "batch": 8, "device": "cpu", "error": "boom"}
+          "step_cpu_s": 2.0, "repeats": 3, "step_mb": 4.0, "train_mb": 5.0, "first_loss": 25.0,
+          "vs_transporter": 1.0, "act_s": 0.5, "act_mb": None, "shape": [320, 160]}
     console = Console(width=200, record=True)
-    console.print(bench.table([ok, err]))
+    console.print(bench.table([ok, row]))
     text = console.export_text()
-    assert "transporter" in text and "error: boom" in text and "1.00x" in text
+    assert "1.00x" in text and "5 MB" in text and "error: RuntimeError: out of memory" in text
 
 
 def test_unknown_names_are_rejected():
     with pytest.raises(ValueError):
-        bench.run(agents=("nope",), isolate=False)
+        bench.run(agents=("nope",))
     with pytest.raises(ValueError):
-        bench.run(sizes=("huge",), isolate=False)
+        bench.run(sizes=("huge",))

@@ -20,6 +20,16 @@ H, W = 48, 32  # multiples of 16 so that the equivariant positive control accept
 TINY = (4, 8, 8)
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    # Tiny tensors gain nothing from intra-op threads, and on a loaded machine OpenMP's
+    # spin-waiting made these tests ~10x slower with 2 threads than with 1.
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 def rot90(x, k=1):
     return torch.rot90(x, k, dims=(-2, -1))
 

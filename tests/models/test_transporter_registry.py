@@ -7,6 +7,16 @@ from etn.models.registry import AGENTS, agent_names, build_models, model_config
 from etn.models.transporter import TransporterPickRotated, TransporterPlace
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    # Tiny tensors gain nothing from intra-op threads, and on a loaded machine OpenMP's
+    # spin-waiting made these tests ~10x slower with 2 threads than with 1.
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 def test_every_agent_builds_with_its_roles():
     for name in agent_names():
         spec = AGENTS[name]

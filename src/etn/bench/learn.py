@@ -1,9 +1,12 @@
 """Sample-efficiency benchmark: the paper's Table 1 layout (task x number of demos).
 
 For every task and number of demonstrations, each agent is trained on the same
-demonstrations with the same budget (SGD steps, batch size, seed) and evaluated
-on the same unseen test seeds; the best periodic evaluation is reported, as in
-the paper, together with the step it was reached at and the wall time.
+demonstrations with the same budget (SGD steps, batch size, seed). During
+training it is evaluated every ``eval_every`` steps on validation seeds; the
+best checkpoint (the paper reports the best score during training) is then
+evaluated on ``test_episodes`` unseen test seeds (1, 3, 5, ...), which were not
+used to choose it. Reported: that test score, the step of the checkpoint, and
+the wall time of training.
 
 This is a benchmark, not a test: on the CPU a cell takes minutes to hours.
 """
@@ -23,9 +26,10 @@ class LearnCell:
     agent: str
     demos: int
     steps: int
-    best_reward: float
+    test_reward: float
+    test_solved: float
     best_step: int
-    final_reward: float
+    val_reward: float
     seconds: float
 
 
@@ -45,6 +49,7 @@ def run(
     steps: int,
     eval_every: int,
     eval_episodes: int,
+    test_episodes: int = 100,
     root: str | Path = "bench-learn",
     batch_size: int = 1,
     size: str = "lite",
@@ -52,7 +57,8 @@ def run(
     device: str = "auto",
     workers: int = 1,
 ) -> list[LearnCell]:
-    from etn.evaluate import eval_curve
+    from etn.evaluate import best_step, eval_curve, evaluate_agent
+    from etn.policy import load_agent
     from etn.train import train
 
     root = Path(root)
@@ -70,9 +76,11 @@ def run(
                 t0 = time.perf_counter()
                 train(config)
                 seconds = time.perf_counter() - t0
-                curve = eval_curve(out)
-                best_step, best = max(curve, key=lambda sr: (sr[1], -sr[0]))
-                cells.append(LearnCell(task, agent, n, steps, best, best_step, curve[-1][1], seconds))
+                step = best_step(out)
+                val = dict(eval_curve(out))[step]
+                net, coder, _, step = load_agent(out, str(step), device)
+                test = evaluate_agent(net, coder, task, test_episodes, next(net.parameters()).device.type)
+                cells.append(LearnCell(task, agent, n, steps, test["mean_reward"], test["solved"], step, val, seconds))
                 print_table(cells)
     return cells
 
@@ -84,7 +92,7 @@ def print_table(cells: list[LearnCell]) -> None:
 
     columns = sorted({(c.task, c.demos) for c in cells}, key=lambda td: (td[0], td[1]))
     agents = list(dict.fromkeys(c.agent for c in cells))
-    table = Table(title="Success rate (best mean reward on test seeds, %) vs demonstrations")
+    table = Table(title="Success rate (mean reward on unseen test seeds, %, best checkpoint) vs demonstrations")
     table.add_column("agent")
     for task, n in columns:
         table.add_column(f"{task}\n{n} demo{'s' if n > 1 else ''}", justify="right")
@@ -93,6 +101,6 @@ def print_table(cells: list[LearnCell]) -> None:
         row = [agent]
         for task, n in columns:
             c = by_key.get((agent, task, n))
-            row.append("" if c is None else f"{100 * c.best_reward:.1f}\n@{c.best_step} ({c.seconds / 60:.1f} min)")
+            row.append("" if c is None else f"{100 * c.test_reward:.1f}\n@{c.best_step} ({c.seconds / 60:.1f} min)")
         table.add_row(*row)
     Console().print(table)

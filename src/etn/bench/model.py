@@ -1,31 +1,36 @@
-"""Model benchmark: parameters, training-step time, act time and peak memory, agents side by side.
+"""Model benchmark: parameters, training-step time, act time and memory, agents side by side.
 
-For every (size, agent, batch) the measurement runs in a fresh Python subprocess, one
-at a time, so that memory high-water marks do not leak between configurations and
-every agent sees the same machine state. Inside it:
+For each size all agents are built in one process and timed *interleaved*: after a
+warm-up, every round runs one call of every agent (in an order rotated each round)
+and the medians of ``repeats`` rounds are reported. On a shared machine other load
+then slows every agent alike, so the ratios stay meaningful even when the absolute
+times do not (measuring agents one after another, 2x swings between identical
+sub-models were seen under load).
 
 * ``params``: trainable scalars of all the agent's modules;
-* ``step_s``: one training step on random 320 x 160 inputs (normalised scale) with
-  random one-hot labels: forward, cross-entropy losses of pick (over H*W, or
-  n_angles*H*W for the rotated-input gripper pick; plus the 18-way angle loss for
-  the equivariant gripper) and place (over 36*H*W, conditioned on the labelled pick
-  pixel, as in training), backward, ``Adam.step`` (lr 1e-4) - median of ``repeats``
-  after ``warmup`` steps;
+* ``step_s``: one training step on random (B, 4, 320, 160) inputs (normalised scale),
+  the same for every agent, with random one-hot labels: forward, cross-entropy losses
+  of pick (over H*W, or n_angles*H*W for the rotated-input gripper pick; plus the
+  18-way angle loss for the equivariant gripper) and place (over 36*H*W, conditioned
+  on the labelled pick pixel, as in training), backward, ``Adam.step`` (lr 1e-4);
+  ``step_cpu_s`` is the process CPU time of that step (all threads);
 * ``act_s``: one decision at batch 1 without gradients, modules in eval mode: pick
-  argmax (and the angle argmax), then place at that pixel and its argmax - median
-  of ``repeats`` after a warm-up; measured in the batch-1 worker only;
-* memory, on CPU: the process's resident-set high-water mark (``VmHWM``, reset via
-  ``/proc/self/clear_refs`` before each phase) minus its resident set just before
-  the phase, with freed heap returned to the OS in between (``malloc_trim``). So
-  ``train_mb`` is the extra RAM the training steps needed on top of the built models
-  (activations, gradients, Adam state, allocator slack) and ``act_mb`` the same for
-  acting. Where the high-water mark cannot be reset, ``getrusage`` peak is used and
-  the figure is a lower bound. On CUDA: ``torch.cuda.max_memory_allocated`` above the
-  allocation before the phase;
+  argmax (and the angle argmax), then place at that pixel and its argmax;
+* memory, on CPU: for each timed call, the process's resident-set high-water mark
+  (``VmHWM``, reset through ``/proc/self/clear_refs`` just before the call, after
+  freed heap is returned to the OS with ``malloc_trim``) minus its resident set
+  just before the call; the maximum over calls is ``step_mb`` / ``act_mb``: the
+  activations, gradients (freed between steps) and temporaries of one call.
+  ``train_mb`` adds what stays resident for training, weights and Adam's two
+  moments (12 bytes per parameter). The Python/torch runtime (~0.3 GB) is not
+  included. Where the high-water mark cannot be reset, no memory is reported. On CUDA: ``torch.cuda.max_memory_allocated``
+  above the allocation before the call;
 * ``vs_transporter``: ``step_s`` divided by the Transporter's (suction agents) or
   the Transporter gripper's (gripper agents) at the same size and batch.
 
-Timings on a 2-core CPU are noisy (a few %); compare only rows of one run.
+Full runs are long on a CPU (the default-size rotated-input gripper pick runs 18
+copies of a 358 x 358 image through a 7.5 M-parameter ResNet); use subsets
+(``--sizes lite --batch 1``) or ``--budget`` seconds per agent and phase.
 """
 
 from __future__ import annotations
@@ -35,7 +40,6 @@ import ctypes
 import json
 import os
 import statistics
-import subprocess
 import sys
 import time
 from collections.abc import Sequence
@@ -122,38 +126,30 @@ class _Memory:
         if self.device.type == "cuda":
             torch.cuda.synchronize(self.device)
             self.peak = torch.cuda.max_memory_allocated(self.device) / 2**20 - self.base
-        else:
+        elif self.exact:
             self.peak = max(0.0, _hwm_mb() - self.base)
+        else:  # a lifetime high-water mark says nothing about this call: report nothing
+            self.peak = None
         return False
 
 
-# -- one configuration (runs in the worker process) ------------------------------------
+# -- measurement ------------------------------------------------------------------------
 
 
-def _timed(fn, device, warmup: int, repeats: int, budget_s: float | None = None) -> tuple[float, float, int]:
-    """Median wall and process-CPU seconds of ``fn`` over ``repeats`` calls after ``warmup``.
-
-    With ``budget_s``, fewer repeats (at least 1) are run when the warm-up suggests that
-    ``repeats`` would take longer; the count actually run is returned third.
-    """
+def _sync(device) -> None:
     import torch
 
-    def once():
-        if device.type == "cuda":
-            torch.cuda.synchronize(device)
-        t0, c0 = time.perf_counter(), time.process_time()
-        fn()
-        if device.type == "cuda":
-            torch.cuda.synchronize(device)
-        return time.perf_counter() - t0, time.process_time() - c0
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
 
-    last = None
-    for _ in range(warmup):
-        last = once()
-    if budget_s is not None and last is not None and last[0] * repeats > budget_s:
-        repeats = max(1, int(budget_s // max(last[0], 1e-9)))
-    times = [once() for _ in range(repeats)]
-    return statistics.median(t for t, _ in times), statistics.median(c for _, c in times), repeats
+
+def _clock(fn, device) -> tuple[float, float]:
+    """Wall and process-CPU seconds of one call."""
+    _sync(device)
+    t0, c0 = time.perf_counter(), time.process_time()
+    fn()
+    _sync(device)
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def _losses(models, obs, labels):
@@ -195,87 +191,199 @@ def _act(models, obs):
     return uv, pick_bin, divmod(place_idx, W), place_bin
 
 
-def measure(
-    agent: str,
-    size: str,
-    batch: int,
+class _Agent:
+    """One agent's modules, optimiser and measurements for one size (see the module docstring)."""
+
+    def __init__(self, name: str, size: str, device):
+        import torch
+
+        from etn.models.registry import build_models
+
+        self.name, self.size, self.device = name, size, device
+        t0 = time.perf_counter()
+        self.models = {k: m.to(device) for k, m in build_models(name, size).items()}
+        self.build_s = time.perf_counter() - t0
+        self.params = [p for m in self.models.values() for p in m.parameters() if p.requires_grad]
+        self.n_params = sum(p.numel() for p in self.params)
+        self.opt = torch.optim.Adam(self.params, lr=LR)
+        self.losses: list[float] = []
+
+    def train_step(self, obs, labels) -> None:
+        for m in self.models.values():
+            m.train()
+        self.opt.zero_grad(set_to_none=True)  # gradients are allocated inside the measured step
+        loss = _losses(self.models, obs, labels)
+        loss.backward()
+        self.opt.step()
+        self.losses.append(float(loss.detach()))
+
+    def act(self, obs) -> None:
+        for m in self.models.values():
+            m.eval()
+        _act(self.models, obs)
+
+
+def _labels(batch: int, h: int, w: int, n_rotations: int, g, device):
+    import torch
+
+    def uv():
+        return torch.stack([torch.randint(0, h, (batch,), generator=g), torch.randint(0, w, (batch,), generator=g)], 1)
+
+    return (
+        uv().to(device),
+        torch.randint(0, 18, (batch,), generator=g).to(device),
+        uv().to(device),
+        torch.randint(0, n_rotations, (batch,), generator=g).to(device),
+    )
+
+
+def _max_or_none(values):
+    return None if not values or any(v is None for v in values) else max(values)
+
+
+def _interleaved(jobs: dict, device, warmup: int, repeats: int, budget_s: float | None) -> dict:
+    """Time ``jobs`` (name -> zero-argument callable) side by side.
+
+    Each job gets ``warmup`` calls first; then ``repeats`` rounds call every job once, in an
+    order rotated by one each round, so that other load on the machine hits every job
+    alike. Returns name -> dict(wall=[...], cpu=[...], mem=[...], error=str | None);
+    ``mem`` is the peak extra memory of each timed call (MiB). With ``budget_s`` a job
+    whose warm-up says ``repeats`` calls would exceed it is timed fewer times (>= 1).
+    """
+    out = {n: {"wall": [], "cpu": [], "mem": [], "error": None, "want": repeats} for n in jobs}
+    for name, fn in jobs.items():
+        try:
+            last = None
+            for _ in range(warmup):
+                last = _clock(fn, device)[0]
+            if budget_s is not None and last is not None and last * repeats > budget_s:
+                out[name]["want"] = max(1, int(budget_s // max(last, 1e-9)))
+        except (RuntimeError, MemoryError) as err:  # e.g. out of memory: report, go on
+            out[name]["error"] = f"{type(err).__name__}: {err}"[:300]
+    names = list(jobs)
+    for r in range(repeats):
+        for name in names[r % len(names) :] + names[: r % len(names)]:
+            res = out[name]
+            if res["error"] or len(res["wall"]) >= res["want"]:
+                continue
+            try:
+                with _Memory(device) as mem:
+                    wall, cpu = _clock(jobs[name], device)
+            except (RuntimeError, MemoryError) as err:
+                res["error"] = f"{type(err).__name__}: {err}"[:300]
+                continue
+            res["wall"].append(wall)
+            res["cpu"].append(cpu)
+            res["mem"].append(mem.peak)
+    return out
+
+
+def run(
+    sizes: Sequence[str] = ("lite", "default"),
+    agents: Sequence[str] = DEFAULT_AGENTS,
+    device: str = "auto",
     repeats: int = 3,
+    batches: Sequence[int] = (1, 8),
     warmup: int = 1,
-    device: str = "cpu",
-    act: bool = True,
-    seed: int = 0,
     budget_s: float | None = None,
     shape: Sequence[int] = (H, W),
-) -> dict:
-    """Measure one configuration in this process; returns one result row (see ``run``).
+    seed: int = 0,
+    threads: int | None = None,
+    progress=None,
+) -> list[dict]:
+    """Measure every (size, agent, batch), agents side by side; one dict per configuration.
 
-    ``shape``: (H, W) of the random observations (multiples of 16 for the equivariant nets).
+    Keys: agent, size, batch, device, shape, threads, params, build_s; act_s, act_cpu_s,
+    act_mb (first batch only; ``act`` runs at batch 1); step_s, step_cpu_s (process CPU
+    time of all threads, less sensitive than wall time to other load), repeats (timed
+    calls: ``repeats``, fewer only under ``budget_s`` seconds per job), step_mb (peak
+    extra memory of a training step), train_mb (step_mb plus the resident weights and
+    Adam moments, 12 bytes per parameter; the memory figures are None where the
+    high-water mark cannot be reset), first_loss (first batch size only: the untrained
+    model's loss, about ln(HW) + ln(36HW) = 25.3 at 320 x 160 for untrained suction agents),
+    vs_transporter (step_s over the Transporter's (suction) or Transporter gripper's
+    (gripper agents) at the same size and batch; None if that was not measured).
+    A configuration that fails (e.g. out of memory) gives a row with ``error``.
+    ``shape`` is (H, W) of the random observations (multiples of 16). ``threads`` sets
+    ``torch.set_num_threads`` for the run (restored afterwards); on a machine shared with
+    other jobs, 1 thread can be both faster and steadier than 2 (OpenMP spin-waits).
+    ``progress(row)`` is called as rows complete.
     """
     import torch
 
-    from etn.models.registry import build_models
+    from etn.models.registry import AGENTS, SIZES
 
-    H, W = (int(x) for x in shape)
-    dev = torch.device(device)
-    torch.manual_seed(seed)
-    t0 = time.perf_counter()
-    models = {k: m.to(dev) for k, m in build_models(agent, size).items()}
-    build_s = time.perf_counter() - t0
-    params = [p for m in models.values() for p in m.parameters() if p.requires_grad]
-    row = {
-        "agent": agent,
-        "size": size,
-        "batch": batch,
-        "device": str(dev),
-        "params": sum(p.numel() for p in params),
-        "build_s": build_s,
-        "threads": torch.get_num_threads(),
-        "shape": [H, W],
-    }
-    g = torch.Generator().manual_seed(seed)
-    n_angles = 18
-    n_rot = getattr(models["place"], "n_rotations", 36)
-    if act:
-        for m in models.values():
-            m.eval()
-        obs1 = torch.randn(1, 4, H, W, generator=g).to(dev)
-        with _Memory(dev) as mem:
-            row["act_s"], row["act_cpu_s"], _ = _timed(lambda: _act(models, obs1), dev, warmup, repeats, budget_s)
-        row["act_mb"] = mem.peak
-    for m in models.values():
-        m.train()
-    obs = torch.randn(batch, 4, H, W, generator=g).to(dev)
-    labels = (
-        torch.stack([torch.randint(0, H, (batch,), generator=g), torch.randint(0, W, (batch,), generator=g)], 1).to(dev),
-        torch.randint(0, n_angles, (batch,), generator=g).to(dev),
-        torch.stack([torch.randint(0, H, (batch,), generator=g), torch.randint(0, W, (batch,), generator=g)], 1).to(dev),
-        torch.randint(0, n_rot, (batch,), generator=g).to(dev),
-    )
-    opt = torch.optim.Adam(params, lr=LR)
-    losses = []
-
-    def step():
-        opt.zero_grad(set_to_none=True)
-        loss = _losses(models, obs, labels)
-        loss.backward()
-        opt.step()
-        losses.append(float(loss.detach()))
-
-    with _Memory(dev) as mem:
-        row["step_s"], row["step_cpu_s"], row["repeats"] = _timed(step, dev, max(warmup, 1), repeats, budget_s)
-    row["train_mb"] = mem.peak
-    row["memory_exact"] = mem.exact
-    row["first_loss"] = losses[0]
-    return row
+    for a in agents:
+        if a not in AGENTS:
+            raise ValueError(f"unknown agent {a!r}; expected some of {list(AGENTS)}")
+    for s in sizes:
+        if s not in SIZES:
+            raise ValueError(f"unknown size {s!r}; expected some of {SIZES}")
+    dev = torch.device(resolve_device(device))
+    h, w = (int(x) for x in shape)
+    previous_threads = torch.get_num_threads()
+    if threads is not None:
+        torch.set_num_threads(threads)
+    try:
+        rows = _run(sizes, agents, dev, repeats, batches, warmup, budget_s, h, w, seed, progress)
+    finally:
+        torch.set_num_threads(previous_threads)
+    by_key = {(r["agent"], r["size"], r["batch"]): r for r in rows}
+    for r in rows:
+        base = by_key.get((_baseline(r["agent"]), r["size"], r["batch"]))
+        ok = base is not None and "step_s" in base and "step_s" in r
+        r["vs_transporter"] = r["step_s"] / base["step_s"] if ok else None
+    return rows
 
 
-def _worker_main() -> None:
-    """Subprocess entry: JSON kwargs of ``measure`` on stdin, JSON row on the last stdout line."""
-    kwargs = json.loads(sys.stdin.read())
-    print(json.dumps(measure(**kwargs)))
+def _run(sizes, agents, dev, repeats, batches, warmup, budget_s, h, w, seed, progress) -> list[dict]:
+    import torch
 
-
-# -- driver -----------------------------------------------------------------------------
+    rows = []
+    for size in sizes:
+        torch.manual_seed(seed)
+        built = {a: _Agent(a, size, dev) for a in agents}
+        g = torch.Generator().manual_seed(seed)
+        for i, batch in enumerate(batches):
+            # The same observations and labels for every agent.
+            obs = torch.randn(batch, 4, h, w, generator=g).to(dev)
+            labels = _labels(batch, h, w, 36, g, dev)
+            acts = {}
+            if i == 0:
+                obs1 = obs[:1].clone()
+                acts = _interleaved(
+                    {a: (lambda ag=ag: ag.act(obs1)) for a, ag in built.items()}, dev, warmup, repeats, budget_s
+                )
+            steps = _interleaved(
+                {a: (lambda ag=ag: ag.train_step(obs, labels)) for a, ag in built.items()},
+                dev, max(warmup, 1), repeats, budget_s,
+            )
+            for a, ag in built.items():
+                row = {
+                    "agent": a, "size": size, "batch": batch, "device": str(dev), "shape": [h, w],
+                    "threads": torch.get_num_threads(), "params": ag.n_params, "build_s": ag.build_s,
+                }
+                res = steps[a]
+                if a in acts and acts[a]["wall"]:
+                    row.update(act_s=statistics.median(acts[a]["wall"]), act_cpu_s=statistics.median(acts[a]["cpu"]),
+                               act_mb=_max_or_none(acts[a]["mem"]))
+                if res["error"] or not res["wall"]:
+                    row["error"] = res["error"] or "not measured"
+                else:
+                    row.update(
+                        step_s=statistics.median(res["wall"]), step_cpu_s=statistics.median(res["cpu"]),
+                        repeats=len(res["wall"]), step_mb=_max_or_none(res["mem"]),
+                        # the untrained model's loss; later batches start from trained weights
+                        first_loss=ag.losses[0] if i == 0 else None,
+                    )
+                    row["train_mb"] = None if row["step_mb"] is None else row["step_mb"] + 12 * ag.n_params / 2**20
+                rows.append(row)
+                if progress is not None:
+                    progress(row)
+            del obs, labels
+        del built
+        _trim_heap()
+    return rows
 
 
 def resolve_device(device: str = "auto") -> str:
@@ -286,117 +394,33 @@ def resolve_device(device: str = "auto") -> str:
     return device
 
 
-def _run_isolated(kwargs: dict, timeout: float | None) -> dict:
-    env = dict(os.environ)
-    # The worker must import this same etn (also when it is not installed, e.g. PYTHONPATH=src).
-    src = str(Path(__file__).resolve().parents[2])
-    env["PYTHONPATH"] = os.pathsep.join([src] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-    proc = subprocess.run(
-        [sys.executable, "-c", "from etn.bench.model import _worker_main; _worker_main()"],
-        input=json.dumps(kwargs),
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=timeout,
-    )
-    if proc.returncode != 0:
-        tail = proc.stderr.strip().splitlines()[-1:] or ["(no stderr)"]
-        raise RuntimeError(f"benchmark worker failed for {kwargs}: {tail[0]}")
-    return json.loads(proc.stdout.strip().splitlines()[-1])
-
-
 def _baseline(agent: str) -> str:
     from etn.models.registry import AGENTS
 
     return "transporter-gripper" if AGENTS[agent].gripper else "transporter"
 
 
-def run(
-    sizes: Sequence[str] = ("lite", "default"),
-    agents: Sequence[str] = DEFAULT_AGENTS,
-    device: str = "auto",
-    repeats: int = 3,
-    batches: Sequence[int] = (1, 8),
-    warmup: int = 1,
-    isolate: bool = True,
-    timeout: float | None = None,
-    budget_s: float | None = None,
-    shape: Sequence[int] = (H, W),
-    progress=None,
-) -> list[dict]:
-    """Measure every (size, agent, batch); returns one dict per configuration.
-
-    Keys: agent, size, batch, device, params, build_s, threads, act_s, act_cpu_s and
-    act_mb (first batch only), step_s, step_cpu_s (process CPU time of all threads,
-    less sensitive than wall time to other load on the machine), repeats (run after
-    the warm-up; fewer than asked only under ``budget_s`` seconds per phase),
-    train_mb, memory_exact, first_loss, vs_transporter (None when the matching
-    baseline was not measured). ``isolate=False`` measures
-    in this process (memory figures then include earlier configurations' slack).
-    ``progress(row)`` is called after each configuration. A failing configuration
-    (e.g. out of memory) gives a row with an ``error`` and no timings.
-    """
-    from etn.models.registry import AGENTS, SIZES
-
-    for a in agents:
-        if a not in AGENTS:
-            raise ValueError(f"unknown agent {a!r}; expected some of {list(AGENTS)}")
-    for s in sizes:
-        if s not in SIZES:
-            raise ValueError(f"unknown size {s!r}; expected some of {SIZES}")
-    dev = resolve_device(device)
-    rows = []
-    for size in sizes:
-        for agent in agents:
-            for i, batch in enumerate(batches):
-                kwargs = dict(
-                    agent=agent, size=size, batch=batch, repeats=repeats, warmup=warmup, device=dev, act=i == 0,
-                    budget_s=budget_s, shape=list(shape),
-                )
-                try:
-                    row = _run_isolated(kwargs, timeout) if isolate else measure(**kwargs)
-                except (RuntimeError, subprocess.TimeoutExpired) as err:
-                    row = {"agent": agent, "size": size, "batch": batch, "device": dev, "error": str(err)[-300:]}
-                rows.append(row)
-                if progress is not None:
-                    progress(row)
-    by_key = {(r["agent"], r["size"], r["batch"]): r for r in rows}
-    for r in rows:
-        base = by_key.get((_baseline(r["agent"]), r["size"], r["batch"]))
-        ok = base is not None and "step_s" in base and "step_s" in r
-        r["vs_transporter"] = r["step_s"] / base["step_s"] if ok else None
-    return rows
-
-
-def _fmt(value, spec: str, missing: str = "-") -> str:
-    return missing if value is None else format(value, spec)
+def _mb(value) -> str:
+    return "-" if value is None else f"{value:.0f} MB"
 
 
 def table(rows: list[dict]):
-    """A rich Table of the rows."""
+    """A rich Table of the rows (see ``run`` for the fields)."""
     from rich.table import Table
 
-    where = f"{rows[0]['device']}, {rows[0].get('shape', [H, W])[0]}x{rows[0].get('shape', [H, W])[1]}" if rows else "?"
-    t = Table(title=f"etn bench model ({where}; medians; memory above the built models)")
-    for name, justify in [
-        ("agent", "left"),
-        ("size", "left"),
-        ("batch", "right"),
-        ("params", "right"),
-        ("train step", "right"),
-        ("step cpu", "right"),
-        ("vs transporter", "right"),
-        ("act", "right"),
-        ("train mem", "right"),
-        ("act mem", "right"),
-        ("loss0", "right"),
-    ]:
-        t.add_column(name, justify=justify)
+    where = "?"
+    if rows:
+        h, w = rows[0].get("shape", [H, W])
+        where = f"{rows[0]['device']}, {h}x{w}, threads {rows[0].get('threads', '?')}"
+    t = Table(title=f"etn bench model ({where}; medians, agents interleaved)")
+    for name in ("agent", "size", "batch", "params", "train step", "step cpu", "vs transporter", "act",
+                 "train mem", "act mem", "loss0"):
+        t.add_column(name, justify="left" if name in ("agent", "size") else "right")
     for r in rows:
         if "error" in r:
             t.add_row(r["agent"], r["size"], str(r["batch"]), "", f"error: {r['error'][:60]}", *[""] * 6)
             continue
-        mem_suffix = "" if r.get("memory_exact", True) else " (>=)"
+        vs = r.get("vs_transporter")
         t.add_row(
             r["agent"],
             r["size"],
@@ -404,11 +428,11 @@ def table(rows: list[dict]):
             f"{r['params'] / 1e6:.2f} M",
             f"{r['step_s']:.3f} s",
             f"{r['step_cpu_s']:.2f} s",
-            _fmt(r.get("vs_transporter"), ".2f") + ("x" if r.get("vs_transporter") is not None else ""),
-            _fmt(r.get("act_s"), ".3f") + (" s" if r.get("act_s") is not None else ""),
-            f"{r['train_mb']:.0f} MB{mem_suffix}",
-            _fmt(r.get("act_mb"), ".0f") + (" MB" if r.get("act_mb") is not None else ""),
-            f"{r['first_loss']:.2f}",
+            "-" if vs is None else f"{vs:.2f}x",
+            "-" if r.get("act_s") is None else f"{r['act_s']:.3f} s",
+            _mb(r.get("train_mb")),
+            _mb(r.get("act_mb")),
+            "-" if r.get("first_loss") is None else f"{r['first_loss']:.2f}",
         )
     return t
 
@@ -422,6 +446,7 @@ def main(
     warmup: int = 1,
     json_out: str | Path | None = None,
     budget_s: float | None = None,
+    threads: int | None = None,
     console=None,
 ) -> list[dict]:
     """Run the benchmark, print a live progress line per configuration and the table; return the rows."""
@@ -441,7 +466,7 @@ def main(
                 f"(cpu {r['step_cpu_s']:.2f} s, {r['repeats']} repeats)"
             )
 
-    rows = run(sizes, agents, device, repeats, batches, warmup, budget_s=budget_s, progress=progress)
+    rows = run(sizes, agents, device, repeats, batches, warmup, budget_s=budget_s, threads=threads, progress=progress)
     console.print(table(rows))
     if json_out is not None:
         Path(json_out).write_text(json.dumps(rows, indent=1))
@@ -455,14 +480,16 @@ def cli(argv: Sequence[str] | None = None) -> list[dict]:
     p.add_argument("--agents", default=",".join(DEFAULT_AGENTS), help="comma-separated agent names")
     p.add_argument("--batch", default="1,8", help="comma-separated batch sizes")
     p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--warmup", type=int, default=1)
+    p.add_argument("--warmup", type=int, default=1, help="untimed calls first (training: at least 1)")
     p.add_argument("--device", default="auto")
+    p.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
     p.add_argument("--json", default=None, help="also write the rows to this JSON file")
-    p.add_argument("--budget", type=float, default=None, help="max seconds of repeats per phase (>= 1 repeat)")
+    p.add_argument("--budget", type=float, default=None, help="max seconds of timed calls per agent and phase (>= 1 call)")
     a = p.parse_args(argv)
     split = lambda s: [x for x in s.split(",") if x]  # noqa: E731
     return main(
-        split(a.sizes), split(a.agents), a.device, a.repeats, [int(b) for b in split(a.batch)], a.warmup, a.json, a.budget
+        split(a.sizes), split(a.agents), a.device, a.repeats, [int(b) for b in split(a.batch)], a.warmup, a.json, a.budget,
+        a.threads,
     )
 
 

@@ -40,6 +40,7 @@ from typing import Any, Callable
 import numpy as np
 
 from etn import geometry
+from etn.io import summary_line
 from etn.data.episodes import (
     FORMAT_VERSION,
     LEDGER_NAME,
@@ -74,12 +75,7 @@ def split_seeds(split: str) -> tuple[int, int]:
 
 def format_summary(summary: dict) -> str:
     """One line ``key=value ...`` of a summary dict (floats with 4 significant digits)."""
-    parts = []
-    for key, value in summary.items():
-        if isinstance(value, float):
-            value = f"{value:.4g}"
-        parts.append(f"{key}={value}")
-    return " ".join(parts)
+    return summary_line(summary)
 
 
 # --------------------------------------------------------------------------- environment

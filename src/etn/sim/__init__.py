@@ -11,6 +11,7 @@ Typical use::
     ok, reason = world.pick_place((0.4, 0.2, 0.0), (0.6, -0.3, 1.57))
 """
 
+from etn.sim import _quiet  # noqa: F401  (first: silences pybullet's import banner)
 from etn.sim.camera import HeightmapCamera, render
 from etn.sim.effectors import Effector, Suction
 from etn.sim.objects import Box, Cylinder, box, cylinder, make_body

@@ -165,6 +165,9 @@ class Task:
     max_steps = 10
     effector = "suction"
     primitive = "pick_place"
+    #: "train" or "test": for tasks whose assets differ by split (Ravens' assembling-kits);
+    #: the four tasks here ignore it.
+    mode = "train"
 
     def __init__(self):
         self.goals: list[Goal] = []
