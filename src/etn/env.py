@@ -31,6 +31,7 @@ Gymnasium ids ``etn/<TaskName>-v0`` (e.g. ``etn/BlockInsertion-v0``) are registe
 
 from __future__ import annotations
 
+import importlib
 import math
 import re
 from collections.abc import Mapping
@@ -124,6 +125,8 @@ class EtnEnv(gymnasium.Env):
         if ok:
             self.world.settle()
             reward, details = self.task.reward(self.world)
+            if self.task.after_step(self.world):  # the task changed the scene (a new box spawned)
+                self.world.settle()
             details = {"motion": motion, "score": details["score"], "goals_left": details["goals_left"]}
             terminated = self.task.done()
         else:
@@ -160,7 +163,9 @@ class EtnEnv(gymnasium.Env):
         from etn.sim import primitives
 
         try:
-            ok, reason = getattr(primitives, self.task.primitive)(self.world, pick, place)
+            module, _, name = self.task.primitive.rpartition(":")  # "name" or "module:name"
+            primitive = getattr(importlib.import_module(module) if module else primitives, name)
+            ok, reason = primitive(self.world, pick, place)
         except Exception as err:  # a broken motion must end the episode, not the caller
             return False, f"{type(err).__name__}: {err}"
         return bool(ok), str(reason or ("done" if ok else "motion failed"))

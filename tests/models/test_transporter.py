@@ -38,10 +38,20 @@ def rel_err(a, b):
     return ((a - b).abs().max() / b.abs().max()).item()
 
 
+def generic(model):
+    """Random weights everywhere (the init zeroes residual branches): symmetries are checked
+    for a generic net, not for the nearly-linear one at initialisation."""
+    for m in model.modules():
+        if isinstance(m, nn.Conv2d):
+            nn.init.kaiming_normal_(m.weight)
+            nn.init.normal_(m.bias, std=0.1)
+    return model.eval()
+
+
 @pytest.fixture(scope="module")
 def place():
     torch.manual_seed(0)
-    return TransporterPlace(widths=TINY, crop_size=16).eval()
+    return generic(TransporterPlace(widths=TINY, crop_size=16))
 
 
 # -- shapes and batching ---------------------------------------------------------
@@ -153,7 +163,7 @@ def test_square_canvas_holds_any_rotation():
 def test_pick_rotated_quarter_turn_shifts_angles_by_half():
     torch.manual_seed(4)
     obs = torch.randn(1, 4, 24, 16)
-    plain = TransporterPickRotated(TINY, n_angles=18).eval()
+    plain = generic(TransporterPickRotated(TINY, n_angles=18))
     with torch.no_grad():
         base, turned = plain(obs), plain(rot90(obs))
     # Grasp j*10 deg in the scene is grasp j*10 + 90 deg in the turned scene: channel j -> j + 9
@@ -164,7 +174,7 @@ def test_pick_rotated_quarter_turn_shifts_angles_by_half():
     assert rel_err(turned[:, :9], rot90(base[:, 9:])) > 0.01
     # ... unless the two copies are averaged: then it is a cyclic shift by 9 (mod 18).
     torch.manual_seed(4)
-    sym = TransporterPickRotated(TINY, n_angles=18, bilateral=True).eval()
+    sym = generic(TransporterPickRotated(TINY, n_angles=18, bilateral=True))
     with torch.no_grad():
         base, turned = sym(obs), sym(rot90(obs))
     torch.testing.assert_close(turned, rot90(torch.roll(base, 9, dims=1)), rtol=1e-4, atol=1e-5)
@@ -195,7 +205,7 @@ def test_chunking_and_checkpointing_do_not_change_values_or_gradients():
     grads = []
     for chunk, ckpt in [(None, False), (8, False), (8, True)]:  # 8 images = 4 angles x B=2
         torch.manual_seed(6)
-        model = TransporterPickRotated(TINY, n_angles=18, chunk_size=chunk, checkpoint=ckpt)
+        model = generic(TransporterPickRotated(TINY, n_angles=18, chunk_size=chunk, checkpoint=ckpt)).train()
         loss = F.cross_entropy(model(obs).flatten(1), target)
         loss.backward()
         grads.append(torch.cat([p.grad.flatten() for p in model.parameters()]))

@@ -60,3 +60,39 @@ def test_two_worlds_are_independent():
     finally:
         w1.close()
         w2.close()
+
+
+def _scripted_episode(world, a, b, turn):
+    """Reset, a block at ``a``, settle, carry it to ``b`` turning it, settle: the final pose."""
+    world.reset()
+    block = box(world, (0.02, 0.02, 0.02), a, yaw=0.4)
+    fixture = box(world, (0.05, 0.01, 0.02), (b[0] + 0.1, b[1]), fixed=True)
+    world.settle()
+    ok, reason = world.pick_place((a[0], a[1], 0.0), (b[0], b[1], turn))
+    assert ok and reason == "placed", reason
+    world.settle()
+    return world.steps, world.pose(block), (block, fixture)
+
+
+def test_reset_keeps_the_robot_and_replays_episodes_exactly():
+    fresh, reused = World(), World()
+    try:
+        p = reused.p
+        robot_body, home = reused.robot.body, reused.robot.joints()
+        _scripted_episode(reused, (0.6, -0.3), (0.35, 0.25), 2.5)  # some history first
+        reused.reset()
+        # Only the ground, the pedestal, the robot and its cup remain, the cup's mount
+        # being the only constraint; the robot is the same body, at home and at rest.
+        assert p.getNumBodies() == 4 and p.getNumConstraints() == 1
+        assert reused.robot.body == robot_body and reused.rigid_ids == [] and reused.steps == 0
+        np.testing.assert_array_equal(reused.robot.joints(), home)
+        assert max(abs(s[1]) for s in p.getJointStates(robot_body, range(7))) == 0.0
+        # The same episode in a fresh world and in the reused one: bit for bit.
+        first = _scripted_episode(fresh, (0.45, 0.2), (0.6, -0.25), -1.2)
+        second = _scripted_episode(reused, (0.45, 0.2), (0.6, -0.25), -1.2)
+        assert first[0] == second[0] and first[2] == second[2]
+        for u, v in zip(first[1], second[1]):
+            np.testing.assert_array_equal(u, v)
+    finally:
+        fresh.close()
+        reused.close()

@@ -150,7 +150,9 @@ def test_zone_metric(world):
     assert task.goal_score(world, task.goals[0]) == pytest.approx(0.5)
 
 
-@pytest.mark.parametrize("name", task_names())
+# Not palletizing-boxes (its boxes spawn between actions) nor manipulating-rope (a bead
+# cannot be teleported alone): tests/tasks/test_tasks_more.py runs their oracles.
+@pytest.mark.parametrize("name", [n for n in task_names() if n not in ("palletizing-boxes", "manipulating-rope")])
 def test_oracle_with_ideal_motion_solves_every_scene(world, name):
     """The oracle's place pose lands the object on target (a perfect primitive)."""
     task = make_task(name)

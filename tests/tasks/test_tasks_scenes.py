@@ -13,6 +13,10 @@ from etn.tasks import TASKS, make_task, task_class, task_names
 from etn.tasks.base import Task, footprint_radius
 
 ALL = task_names()
+#: Scenes that are at rest, apart and on the table as built. Not: towers-of-hanoi (the disks
+#: rest on each other), palletizing-boxes (the boxes wait out of sight) and manipulating-rope
+#: (the rope collapses from a column); tests/tasks/test_tasks_more.py checks those.
+STATIC = [n for n in ALL if n not in ("towers-of-hanoi", "palletizing-boxes", "manipulating-rope")]
 
 
 @pytest.fixture(scope="module")
@@ -23,14 +27,17 @@ def world():
 
 
 def test_registry_names_and_limits():
-    assert ALL == ["block-insertion", "place-red-in-green", "align-box-corner", "stack-block-pyramid"]
+    assert ALL == ["block-insertion", "place-red-in-green", "align-box-corner", "stack-block-pyramid",
+                   "towers-of-hanoi", "assembling-kits", "packing-boxes", "palletizing-boxes", "manipulating-rope"]
     limits = {name: make_task(name).max_steps for name in ALL}
     assert limits == {"block-insertion": 3, "place-red-in-green": 10, "align-box-corner": 3,
-                      "stack-block-pyramid": 12}
+                      "stack-block-pyramid": 12, "towers-of-hanoi": 14, "assembling-kits": 10, "packing-boxes": 20,
+                      "palletizing-boxes": 30, "manipulating-rope": 20}
     for name in ALL:
         task = make_task(name)
         assert isinstance(task, Task) and task.name == name and type(task) is task_class(name)
-        assert task.effector == "suction" and task.primitive == "pick_place"
+        primitive = "etn.sim.drag:pick_drag" if name == "manipulating-rope" else "pick_place"
+        assert task.effector == "suction" and task.primitive == primitive
     assert set(TASKS) == set(ALL)
 
 
@@ -66,7 +73,7 @@ def test_scene_uses_only_the_given_generator(world):
     assert body_poses(world) == first
 
 
-@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("name", STATIC)
 def test_scene_bodies_do_not_overlap(world, name):
     task = make_task(name)
     p = world.p

@@ -1,8 +1,10 @@
 """Model benchmark: parameters, training-step time, act time and memory, agents side by side.
 
-For each size all agents are built in one process and timed *interleaved*: after a
-warm-up, every round runs one call of every agent (in an order rotated each round)
-and the medians of ``repeats`` rounds are reported. On a shared machine other load
+For each size all agents are built in one process and timed *interleaved* within
+their comparison group (suction agents with the Transporter, gripper agents with the
+Transporter gripper): after a warm-up, every round runs one call of every agent of
+the group (in an order rotated each round) and the medians of ``repeats`` rounds are
+reported. On a shared machine other load
 then slows every agent alike, so the ratios stay meaningful even when the absolute
 times do not (measuring agents one after another, 2x swings between identical
 sub-models were seen under load).
@@ -348,16 +350,23 @@ def _run(sizes, agents, dev, repeats, batches, warmup, budget_s, h, w, seed, pro
             # The same observations and labels for every agent.
             obs = torch.randn(batch, 4, h, w, generator=g).to(dev)
             labels = _labels(batch, h, w, 36, g, dev)
-            acts = {}
-            if i == 0:
-                obs1 = obs[:1].clone()
-                acts = _interleaved(
-                    {a: (lambda ag=ag: ag.act(obs1)) for a, ag in built.items()}, dev, warmup, repeats, budget_s
-                )
-            steps = _interleaved(
-                {a: (lambda ag=ag: ag.train_step(obs, labels)) for a, ag in built.items()},
-                dev, max(warmup, 1), repeats, budget_s,
-            )
+            # Interleave within each comparison group (suction agents with the Transporter,
+            # gripper agents with the Transporter gripper): the gripper baseline's long steps
+            # would otherwise make every round minutes long and the load drift within it.
+            groups: dict[str, list[str]] = {}
+            for a in built:
+                groups.setdefault(_baseline(a), []).append(a)
+            acts, steps = {}, {}
+            for members in groups.values():
+                if i == 0:
+                    obs1 = obs[:1].clone()
+                    acts.update(_interleaved(
+                        {a: (lambda ag=built[a]: ag.act(obs1)) for a in members}, dev, warmup, repeats, budget_s
+                    ))
+                steps.update(_interleaved(
+                    {a: (lambda ag=built[a]: ag.train_step(obs, labels)) for a in members},
+                    dev, max(warmup, 1), repeats, budget_s,
+                ))
             for a, ag in built.items():
                 row = {
                     "agent": a, "size": size, "batch": batch, "device": str(dev), "shape": [h, w],

@@ -28,7 +28,7 @@ class EquivariantPlace(nn.Module):
     Computation (r = crop_size / 2, S = 2r + 1):
       c   = crop_around(obs, pick_uv, r)             (B, 4, S, S), centred on the pick pixel
       phi(pad(obs, r))                               (B, k, H+2r, W+2r)
-      Psi = lift(psi(c), R)                          (B, R, k, S, S), rotations +2*pi*i/R
+      Psi = lift(disk * psi(c), R)                   (B, R, k, S, S), rotations +2*pi*i/R
       logits = correlate(phi, Psi) / (k * S^2)       (B, R, H, W) -- valid correlation of a
                (H+2r)-map with an S-kernel has exactly H rows, kernel centre over pixel u.
     Dividing by the number of summed products (k*S^2 = 12,675 by default) keeps the initial
@@ -50,14 +50,19 @@ class EquivariantPlace(nn.Module):
         self.psi = EquivariantUNet(c.group_order, 4, c.place_channels, c.unet_widths, c.kernel_size)
         side = 2 * self.radius + 1
         self.scale = 1.0 / (c.place_channels * side * side)
+        # Psi's support must not depend on the rotation: rotating a square kernel cuts its
+        # corners at some angles and not at others, and the net then learns the demo's
+        # angle only modulo 90 degrees from that artefact. A disk is the same at every angle.
+        yy, xx = torch.meshgrid(torch.arange(side) - self.radius, torch.arange(side) - self.radius, indexing="ij")
+        self.register_buffer("disk", ((yy**2 + xx**2) <= self.radius**2).float()[None, None], persistent=False)
 
     def crop(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
         """The place crop c, (B, 4, crop_size + 1, crop_size + 1), centred on the pick pixel."""
         return crop_around(obs, pick_uv, self.radius)
 
     def kernels(self, crop: torch.Tensor) -> torch.Tensor:
-        """Psi(c) = R_n(psi(c)): (B, 4, S, S) -> (B, R, k, S, S)."""
-        return lift(self.psi(crop), self.n_rotations)
+        """Psi(c) = R_n(disk * psi(c)): (B, 4, S, S) -> (B, R, k, S, S)."""
+        return lift(self.psi(crop) * self.disk, self.n_rotations)
 
     def scene_features(self, obs: torch.Tensor) -> torch.Tensor:
         """phi(pad(o)): (B, 4, H, W) -> (B, k, H + 2r, W + 2r)."""

@@ -9,6 +9,8 @@ poses); the tool tip lies ``tool_length`` m along it from the hand origin.
 
 from __future__ import annotations
 
+import pybullet
+
 from etn.sim.objects import Cylinder, make_body
 from etn.sim.robot import HAND_LINK
 
@@ -76,6 +78,7 @@ class Suction(Effector):
     def __init__(self, world, robot):
         super().__init__(world, robot)
         p = self.p
+        self._cid = p._client
         robot.tool_length = self.tool_length
         self.cup = make_body(world, [Cylinder(self.RADIUS, self.LENGTH)], (0, 0, 1.0), mass=0.05,
                              color=(0.9, 0.9, 0.9, 1.0), kind="fixed")
@@ -110,14 +113,22 @@ class Suction(Effector):
     def _contacts(self, body: int, exclude=()) -> list:
         """Contact points of ``body`` (as bodyA) that actually touch (PyBullet also lists
         points up to a few mm apart), excluding bodies in ``exclude``."""
-        return [c for c in self.p.getContactPoints(bodyA=body)
+        return [c for c in pybullet.getContactPoints(bodyA=body, physicsClientId=self._cid)
                 if c[2] not in exclude and c[8] < CONTACT_DISTANCE]
 
     def detect_contact(self) -> bool:
         """True if the cup touches anything or, while holding, the held object touches anything else."""
+        robot = self.robot.body
         if self.held_id is not None:
-            return bool(self._contacts(self.held_id, exclude=(self.cup, self.robot.body)))
-        return bool(self._contacts(self.cup, exclude=(self.robot.body,)))
+            cup = self.cup
+            for c in pybullet.getContactPoints(bodyA=self.held_id, physicsClientId=self._cid):
+                if c[8] < CONTACT_DISTANCE and c[2] != cup and c[2] != robot:
+                    return True
+            return False
+        for c in pybullet.getContactPoints(bodyA=self.cup, physicsClientId=self._cid):
+            if c[8] < CONTACT_DISTANCE and c[2] != robot:
+                return True
+        return False
 
     def activate(self) -> bool:
         """Stick to the rigid body the cup touches; returns True if one was grasped."""

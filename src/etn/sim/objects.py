@@ -82,7 +82,7 @@ def _shape_args(p, parts) -> dict:
 
 def make_body(world, parts, position, yaw: float = 0.0, mass: float = 0.1,
               color=(0.5, 0.5, 0.5, 1.0), fixed: bool = False, collision: bool = True,
-              kind: str | None = None, friction: float = LATERAL_FRICTION) -> int:
+              kind: str | None = None, friction: float = LATERAL_FRICTION, visual_parts=None) -> int:
     """Create one body from ``parts`` and register it with ``world``; returns its body id.
 
     Args:
@@ -97,6 +97,8 @@ def make_body(world, parts, position, yaw: float = 0.0, mass: float = 0.1,
         collision: False for a visual-only marker (e.g. a goal zone).
         kind: registry kind; default "fixed" for static bodies, else "rigid".
         friction: lateral friction of the body.
+        visual_parts: parts drawn instead of ``parts`` (e.g. a finer outline than the
+            collision shape needs); ``parts`` still give the collision and the mass.
     """
     p = world.p
     parts = list(parts)
@@ -107,10 +109,11 @@ def make_body(world, parts, position, yaw: float = 0.0, mass: float = 0.1,
     col = -1
     if collision:
         col = p.createCollisionShapeArray(**args)
+    vargs = args if visual_parts is None else _shape_args(p, list(visual_parts))
     vis = p.createVisualShapeArray(
-        shapeTypes=args["shapeTypes"], halfExtents=args["halfExtents"], radii=args["radii"],
-        lengths=args["lengths"], visualFramePositions=args["collisionFramePositions"],
-        visualFrameOrientations=args["collisionFrameOrientations"])
+        shapeTypes=vargs["shapeTypes"], halfExtents=vargs["halfExtents"], radii=vargs["radii"],
+        lengths=vargs["lengths"], visualFramePositions=vargs["collisionFramePositions"],
+        visualFrameOrientations=vargs["collisionFrameOrientations"])
     # Centre of mass at the volume-weighted centroid of the parts, so that
     # asymmetric bodies (an L block) balance where they physically should.
     volumes = np.array([part.volume for part in parts])

@@ -7,27 +7,40 @@ Ravens, where the z of the poses only sets where the descents start.
 
 Sequence
 --------
-1. Move at ``TRAVEL_Z`` (tool-tip height, above the camera's 0.28 m near plane)
-   above the pick with the pick's tool yaw.
-2. Descend until the cup touches something: fast down to ``APPROACH`` m above
-   the highest surface a ray test finds under the cup, then slowly.
-3. Suction on, lift back to ``TRAVEL_Z``. If nothing was grasped (empty table,
-   a fixed body), release and stop there: ``(True, "nothing grasped")``.
-4. Move above the place with the place's tool yaw, so the object turns by
-   ``place.theta - pick.theta``; descend until the *held object* touches
-   something (fast to just above the highest surface under its footprint, then
-   slowly, down to the table if need be: into a fixture, for instance),
-   release and rise back to ``TRAVEL_Z``, where the robot is out of view.
+1. Approach: from where the tool is (above the last place, or home) to above the
+   pick with the pick's tool yaw, then down until the cup touches something:
+   fast to ``APPROACH`` m above the highest surface a ray test finds under the
+   cup, then at ``CONTACT_SPEED`` (a contact search).
+2. Suction on. If nothing was grasped (empty table, a fixed body), release and
+   rise to ``TRAVEL_Z``: ``(True, "nothing grasped")``.
+3. Carry: lift, transfer and descend at the place with the place's tool yaw, so
+   the object turns by ``place.theta - pick.theta``, until the *held object*
+   touches something (fast to ``APPROACH`` above the highest surface under the
+   object's footprint at the place, found by rays at the footprint's points,
+   then slowly, down to the table if need be: into a fixture, for instance).
+4. Release and rise straight up to ``TRAVEL_Z`` (above the heightmap's near plane
+   at 0.28 m), where the robot is out of view.
 
-Yaw: the cup is round, so only the yaw *change* matters. Both hand yaws are
-shifted by one common offset that centres the wrist joint (j7) between its
-limits for the two poses, which keeps any turn in [-pi, pi) reachable.
+Heights of the moves: the tool travels only as high as the scene needs. The
+transfer of step 3 (and the approach of step 1) runs at the lowest height that
+keeps the held object (or the cup) ``CLEARANCE`` above every body whose bounding
+box comes within the object's reach of the straight line between the two
+columns (bounding boxes are conservative; the robot, its cup and the held object
+itself do not count), and never above ``TRAVEL_Z``. The turn happens only at that
+height, where the object's whole sweep is clear; the lift and the descent are
+vertical. Each of steps 1 and 3 is one motion whose corners are rounded by arcs
+of radius ``BLEND`` (the clearance includes it), so the arm sweeps through them
+instead of stopping; motion limits are those of ``etn.sim.robot``.
+
+Yaw: the cup is round, so only the yaw *change* matters. The pick's hand yaw is
+chosen to keep the wrist joint (j7) where it is, as far as the two poses' j7
+limits allow, so the approach barely turns the wrist and the whole turn happens
+during the transfer.
 
 Reachability of the pick and place (at table and travel height) is checked
 before moving. Every motion has a step budget; running out of it, or an
 unreachable pose, returns ``(False, reason)`` after releasing and rising. Nothing raises, nothing
-hangs. On success the reason says what happened ("placed", "nothing grasped",
-"dropped").
+hangs. On success the reason says what happened ("placed", "nothing grasped").
 """
 
 from __future__ import annotations
@@ -35,20 +48,33 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pybullet
 
-#: Tool-tip height of transfers and of the final retreat (m); the robot is then
-#: entirely above the heightmap's near plane at 0.28 m.
+#: Tool-tip height of the final retreat (m), and the highest transfer; the robot is
+#: then entirely above the heightmap's near plane at 0.28 m.
 TRAVEL_Z = 0.32
-#: Speeds (m/s): transfers, fast approach, final slow contact search, lifts.
-TRANSFER_SPEED = 1.0
-APPROACH_SPEED = 1.0
+#: Speed (m/s) of the final slow contact search.
 CONTACT_SPEED = 0.1
-LIFT_SPEED = 1.0
-#: The fast approach ends this far (m) above the highest surface found below.
-APPROACH = 0.01
+#: The fast approach ends this far (m) above the highest surface found below (the rays
+#: find it to float precision; the margin covers the held object settling in the grip).
+APPROACH = 0.005
 #: The slow contact search goes at most this far (m) below the table.
 OVERSHOOT = 0.02
-#: Step budget of one motion (at 480 Hz: 2.5 s of simulated time).
+#: Clearance (m) of the held object (or the cup) over the bodies along a transfer.
+CLEARANCE = 0.02
+#: Corner radius (m) of the approach and carry motions.
+BLEND = 0.02
+#: Margin (m) added to the cup's or the held object's reach around the tool axis.
+REACH_MARGIN = 0.005
+#: Spacing (m) of the footprint points whose rays find the surface under an object.
+FOOTPRINT_SPACING = 0.005
+#: Footprint points are taken this far (m) inside the object's outline.
+FOOTPRINT_INSET = 0.001
+#: Margin (m) kept from the wrist joint's limits when choosing the hand yaws.
+WRIST_MARGIN = 0.3
+#: Step budget of one straight motion (at 480 Hz: 2.5 s of simulated time); the
+#: approach and the carry, which each chain a travel, a descent and a contact search,
+#: get twice as much.
 MOVE_BUDGET = 1200
 
 
@@ -76,39 +102,147 @@ def pick_place(world, pick, place) -> tuple[bool, str]:
         _retreat(robot)
         return False, reason
 
-    ok, reason = robot.move_tip((px, py, TRAVEL_Z), pick_yaw, speed=TRANSFER_SPEED,
-                                max_steps=MOVE_BUDGET)
-    if ok:
-        ok, reason = _descend(world, (px, py), pick_yaw, hang=0.0)
+    ok, reason = _approach(world, (px, py), pick_yaw)
     if not ok:
         return fail(f"pick: {reason}")
     cup.activate()
-    ok, reason = robot.move_tip((px, py, TRAVEL_Z), pick_yaw, speed=LIFT_SPEED, max_steps=MOVE_BUDGET)
-    if not ok:
-        return fail(f"lift: {reason}")
     if not cup.check_grasp():
         cup.release()
+        ok, reason = robot.move_tip((px, py, TRAVEL_Z), pick_yaw, max_steps=MOVE_BUDGET)
+        if not ok:
+            return False, f"lift: {reason}"
         return True, "nothing grasped"
-
-    ok, reason = robot.move_tip((qx, qy, TRAVEL_Z), place_yaw, speed=TRANSFER_SPEED,
-                                max_steps=MOVE_BUDGET)
-    if not ok:
-        return fail(f"transfer: {reason}")
-    ok, reason = _descend(world, (qx, qy), place_yaw, hang=cup.held_bottom_below_tip())
+    ok, reason = _carry(world, (px, py), pick_yaw, (qx, qy), place_yaw)
     if not ok:
         return fail(f"place: {reason}")
     cup.release()
-    ok, reason = robot.move_tip((qx, qy, TRAVEL_Z), place_yaw, speed=LIFT_SPEED, max_steps=MOVE_BUDGET)
+    ok, reason = robot.move_tip((qx, qy, TRAVEL_Z), place_yaw, max_steps=MOVE_BUDGET)
     if not ok:
         return False, f"retreat: {reason}"
     return True, "placed"
 
 
+def _approach(world, xy, yaw: float) -> tuple[bool, str]:
+    """From the current tool pose to the pick column at ``xy``, then down until the cup
+    touches something; ok with reason "stopped" on contact."""
+    robot, cup = world.robot, world.effector
+    start, start_yaw, _ = robot.path_start()
+    reach = cup.RADIUS + REACH_MARGIN
+    surface = _surfaces(world, _disc(xy, cup.RADIUS), top=max(start[2], TRAVEL_Z)).max()
+    low = surface + APPROACH
+    travel = _travel_height(world, start[:2], xy, reach, hang=0.0, lowest=low)
+    points, yaws, speeds = _column_path(start, start_yaw, xy, yaw, travel, low, bottom=-OVERSHOOT)
+    ok, reason = robot.move_path(points, yaws, blend=BLEND, segment_speeds=speeds,
+                                 max_steps=2 * MOVE_BUDGET, until=cup.detect_contact)
+    if ok and reason != "stopped":
+        return False, f"no contact down to tool height {-OVERSHOOT:.3f} m"
+    return ok, reason
+
+
+def _carry(world, pick_xy, pick_yaw: float, place_xy, place_yaw: float) -> tuple[bool, str]:
+    """Lift the held object, carry it to the place column turning it on the way, and lower
+    it until it touches something; ok with reason "stopped" on contact.
+
+    The object turns wherever its whole sweep (a disc of its reach around the tool axis)
+    is clear: during the transfer, and during the part of the lift and of the descent
+    above the bounding boxes of the bodies around each column. The wrist turns at a
+    steady share of the path, so the turn overlaps with the lift and the descent.
+    """
+    robot, cup = world.robot, world.effector
+    p, held = world.p, cup.held_id
+    start, start_yaw, q_start = robot.path_start()
+    lo, _ = p.getAABB(held)
+    tip, _, _ = robot.tip_pose()
+    hang = max(0.0, float(tip[2] - lo[2]))  # how far the object hangs below the tip
+    # The object's footprint relative to the tool axis, and where it lands at the place.
+    foot = _footprint(world, held) - np.asarray(tip[:2])
+    reach = float(np.linalg.norm(foot, axis=1).max()) + REACH_MARGIN
+    psi = robot.plan_yaws(start, start_yaw, q_start, [(place_xy[0], place_xy[1], start[2])], [place_yaw])
+    turn = psi[-1] - psi[0]
+    c, s = math.cos(turn), math.sin(turn)
+    landing = foot @ np.array([[c, s], [-s, c]]) + np.asarray(place_xy)
+    surface = _surfaces(world, landing, top=TRAVEL_Z).max()
+    low = surface + hang + APPROACH
+    travel = _travel_height(world, pick_xy, place_xy, reach, hang=hang, lowest=low)
+    # Heights above which the object may turn in each column.
+    margin = hang + CLEARANCE + BLEND
+    turn_pick = float(np.clip(_column_top(world, pick_xy, reach) + margin, start[2], travel))
+    turn_place = float(np.clip(max(_column_top(world, place_xy, reach), surface) + margin, low, travel))
+    # Share of the turn done by each turning stretch: up the pick column, across, down.
+    lengths = np.array([travel - turn_pick, math.dist(pick_xy, place_xy), travel - turn_place])
+    share = np.cumsum(lengths) / max(lengths.sum(), 1e-9)
+    j7_start, j7_end = float(q_start[6]), _wrap(robot.wrist_angle(place_xy, place_yaw))
+
+    def yaw_at(xy, fraction: float) -> float:  # hand yaw with j7 at that share of its turn
+        return robot.wrist_angle(xy, 0.0) - (j7_start + fraction * (j7_end - j7_start))
+
+    points, yaws, speeds = [], [], []
+
+    def add(xy, z, yaw, speed=None):
+        points.append((xy[0], xy[1], z))
+        yaws.append(yaw)
+        speeds.append(speed)
+
+    add(pick_xy, turn_pick, start_yaw)  # lift clear of the neighbours without turning
+    add(pick_xy, travel, yaw_at(pick_xy, share[0]))  # lift on, turning
+    add(place_xy, travel, yaw_at(place_xy, share[1]))  # transfer, turning
+    add(place_xy, turn_place, place_yaw)  # descend, finishing the turn
+    add(place_xy, low, place_yaw)  # descend clear of the neighbours
+    add(place_xy, hang - OVERSHOOT, place_yaw, CONTACT_SPEED)  # contact search
+    # Contact is only looked for once the object is off its support: from the first
+    # waypoint up the pick column on (repeated waypoints are dropped by the path).
+    lifted = 1 if turn_pick > start[2] + 1e-6 else 2
+    ok, reason = robot.move_path(points, yaws, blend=BLEND, segment_speeds=speeds,
+                                 max_steps=2 * MOVE_BUDGET, until=cup.detect_contact,
+                                 until_after=lifted)
+    if ok and reason != "stopped":
+        return False, f"no contact down to tool height {hang - OVERSHOOT:.3f} m"
+    return ok, reason
+
+
+def _column_top(world, xy, reach: float) -> float:
+    """Highest top (m) of the bounding boxes within ``reach`` of the vertical line at ``xy``
+    (robot, cup, held object and ground excluded); 0 if there are none."""
+    p = world.p
+    skip = _ignored(world) | {world.ground_id}
+    top = 0.0
+    for i in range(p.getNumBodies()):
+        body = p.getBodyUniqueId(i)
+        if body in skip:
+            continue
+        lo, hi = p.getAABB(body)
+        if (hi[2] > top and lo[0] - reach <= xy[0] <= hi[0] + reach
+                and lo[1] - reach <= xy[1] <= hi[1] + reach):
+            top = hi[2]
+    return float(top)
+
+
+def _column_path(start, start_yaw: float, xy, yaw: float, travel: float, low: float, bottom: float):
+    """Waypoints from ``start`` to the column at ``xy``: over at height ``travel`` (first
+    rising to it in the start column if below it), turning to ``yaw`` on the way, down
+    fast to ``low`` and at CONTACT_SPEED to ``bottom``. Returns (points, yaws, speeds)."""
+    points, yaws, speeds = [], [], []
+    if start[2] < travel - 1e-3:
+        points.append((start[0], start[1], travel))
+        yaws.append(start_yaw)
+        speeds.append(None)
+    if travel > low + 1e-3:
+        points.append((xy[0], xy[1], travel))
+        yaws.append(yaw)
+        speeds.append(None)
+    points.append((xy[0], xy[1], low))
+    yaws.append(yaw)
+    speeds.append(None)
+    points.append((xy[0], xy[1], bottom))
+    yaws.append(yaw)
+    speeds.append(CONTACT_SPEED)
+    return points, yaws, speeds
+
+
 def _retreat(robot) -> None:
     """Rise straight up to TRAVEL_Z (best effort, used after a failure)."""
     tip, yaw, _ = robot.tip_pose()
-    robot.move_tip((tip[0], tip[1], max(TRAVEL_Z, tip[2])), yaw, speed=LIFT_SPEED,
-                   max_steps=MOVE_BUDGET)
+    robot.move_tip((tip[0], tip[1], max(TRAVEL_Z, tip[2])), yaw, max_steps=MOVE_BUDGET)
 
 
 def _wrap(a: float) -> float:
@@ -121,54 +255,150 @@ def _pose(action) -> tuple[float, float, float]:
 
 
 def _hand_yaws(robot, pick_xy, pick_theta, place_xy, place_theta) -> tuple[float, float]:
-    """Hand yaws for the pick and the place: their difference is the commanded turn
-    (wrapped to [-pi, pi)), their common offset centres the wrist joint j7 between its limits."""
-    turn = _wrap(place_theta - pick_theta)
-    # wrist_angle is linear in yaw: j7 = heading + pi/4 - yaw. Choose the pick yaw
-    # so that j7(pick) + j7(place) = 0.
-    j7_sum_at_zero = robot.wrist_angle(pick_xy, 0.0) + robot.wrist_angle(place_xy, turn)
-    pick_yaw = _wrap(0.5 * j7_sum_at_zero)
+    """Hand yaws for the pick and the place.
+
+    Their difference is the commanded turn, taken modulo 2 pi so that the wrist joint
+    j7 turns least between the two poses (the object ends the same either way); their
+    common offset keeps j7 as near its current angle as the j7 limits (less
+    WRIST_MARGIN) at both poses allow, so the approach barely turns the wrist.
+    """
+    # wrist_angle is linear in yaw: j7 = heading + pi/4 - yaw. With pick yaw y and turn t,
+    # the place's j7 is the pick's j7 plus shift(t) = heading change - t.
+    lo, hi = robot.lower[6] + WRIST_MARGIN, robot.upper[6] - WRIST_MARGIN
+    base = _wrap(place_theta - pick_theta)
+    best = None
+    for turn in (base, base - 2 * math.pi, base + 2 * math.pi):
+        shift = robot.wrist_angle(place_xy, turn) - robot.wrist_angle(pick_xy, 0.0)
+        if max(lo, lo - shift) <= min(hi, hi - shift) and (best is None or abs(shift) < abs(best[1])):
+            best = (turn, shift)
+    if best is None:  # cannot happen for |turn| <= pi with these limits; centre the wrist
+        turn, shift = base, robot.wrist_angle(place_xy, base) - robot.wrist_angle(pick_xy, 0.0)
+        j7_pick = 0.5 * (lo + hi - shift)
+    else:
+        turn, shift = best
+        j7_now = float(robot.joints()[6])
+        j7_pick = float(np.clip(j7_now, max(lo, lo - shift), min(hi, hi - shift)))
+    pick_yaw = _wrap(robot.wrist_angle(pick_xy, 0.0) - j7_pick)
     return pick_yaw, pick_yaw + turn
 
 
-def _surface_height(world, xy, half_size: float, below: float) -> float:
-    """Highest surface (m) under a square of half-width ``half_size`` at ``xy``, by ray tests from
-    height ``below`` down to the table (robot and held bodies are skipped); 0 for the bare table."""
+# ------------------------------------------------------------------ scene queries
+def _disc(xy, radius: float, spacing: float = FOOTPRINT_SPACING) -> np.ndarray:
+    """Points (N, 2) covering a disc: its centre and rings out to ``radius``."""
+    pts = [np.asarray(xy, dtype=np.float64)[None]]
+    rings = max(1, int(math.ceil(radius / spacing)))
+    for k in range(1, rings + 1):
+        r = radius * k / rings
+        n = max(6, int(math.ceil(2 * math.pi * r / spacing)))
+        a = np.arange(n) * 2 * math.pi / n
+        pts.append(np.asarray(xy) + r * np.stack([np.cos(a), np.sin(a)], axis=1))
+    return np.concatenate(pts)
+
+
+def _footprint(world, body: int) -> np.ndarray:
+    """World xy points (N, 2) covering the body's outline seen from above (its collision
+    boxes, cylinders and spheres, FOOTPRINT_INSET inside; other shapes by their bounding box)."""
     p = world.p
-    offsets = np.linspace(-half_size, half_size, 3) if half_size > 0 else [0.0]
-    starts, ends = [], []
-    for dx in offsets:
-        for dy in offsets:
-            starts.append([xy[0] + dx, xy[1] + dy, below])
-            ends.append([xy[0] + dx, xy[1] + dy, -0.01])
-    skip = {world.robot.body, world.effector.cup, getattr(world.effector, "held_id", None)}
+    pos, orn = p.getBasePositionAndOrientation(body)
+    base_rot = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+    pts = []
+    for shape in p.getCollisionShapeData(body, -1):
+        kind, dims, local_pos, local_orn = shape[2], shape[3], shape[5], shape[6]
+        rot = base_rot @ np.array(p.getMatrixFromQuaternion(local_orn)).reshape(3, 3)
+        centre = np.asarray(pos) + base_rot @ np.asarray(local_pos)
+        if kind == p.GEOM_BOX:
+            hx, hy = (max(0.0, 0.5 * d - FOOTPRINT_INSET) for d in dims[:2])
+            nx, ny = (max(2, int(math.ceil(2 * h / FOOTPRINT_SPACING)) + 1) for h in (hx, hy))
+            gx, gy = np.meshgrid(np.linspace(-hx, hx, nx), np.linspace(-hy, hy, ny))
+            local = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1)
+        elif kind in (p.GEOM_CYLINDER, p.GEOM_SPHERE):
+            radius = dims[1] if kind == p.GEOM_CYLINDER else dims[0]
+            disc = _disc((0.0, 0.0), max(0.0, radius - FOOTPRINT_INSET))
+            local = np.c_[disc, np.zeros(len(disc))]
+        else:
+            lo, hi = p.getAABB(body)
+            gx, gy = np.meshgrid(np.arange(lo[0], hi[0] + FOOTPRINT_SPACING, FOOTPRINT_SPACING),
+                                 np.arange(lo[1], hi[1] + FOOTPRINT_SPACING, FOOTPRINT_SPACING))
+            return np.stack([np.minimum(gx.ravel(), hi[0]), np.minimum(gy.ravel(), hi[1])], axis=1)
+        pts.append((local @ rot.T + centre)[:, :2])
+    if not pts:
+        lo, hi = p.getAABB(body)
+        return np.array([[lo[0], lo[1]], [hi[0], hi[1]]])
+    return np.concatenate(pts)
+
+
+def _ignored(world) -> set:
+    """Bodies that do not count as obstacles: the robot, its cup and what it holds."""
+    cup = world.effector
+    return {world.robot.body, cup.cup, cup.held_id, world.robot.pedestal}
+
+
+def _surfaces(world, xy, top: float) -> np.ndarray:
+    """Height (m) of the first surface below ``top`` at each point of ``xy`` (N, 2), by ray
+    tests; 0 for the bare table. The robot, its cup and the held object are seen through:
+    a ray that hits one of them is cast again from just below its bounding box, so the
+    answer is what lies under them (for the held object: what it rests on)."""
+    cid = world.p._client
+    skip = _ignored(world)
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    heights = np.zeros(len(xy))
+    start = np.full(len(xy), float(top))
+    pending = np.arange(len(xy))
+    below: dict = {}
+    for _ in range(4):
+        if len(pending) == 0:
+            break
+        frm = np.c_[xy[pending], start[pending]].tolist()
+        to = np.c_[xy[pending], np.full(len(pending), -0.01)].tolist()
+        again = []
+        for i, hit in zip(pending, pybullet.rayTestBatch(frm, to, physicsClientId=cid)):
+            if hit[0] < 0:
+                continue
+            if hit[0] in skip:
+                key = (hit[0], hit[1])
+                if key not in below:
+                    below[key] = pybullet.getAABB(hit[0], hit[1], physicsClientId=cid)[0][2] - 1e-4
+                if below[key] > 0.0:
+                    start[i] = min(start[i], below[key])
+                    again.append(i)
+                continue
+            heights[i] = max(0.0, hit[3][2])
+        pending = np.asarray(again, dtype=int)
+    return heights
+
+
+def _travel_height(world, a_xy, b_xy, reach: float, hang: float, lowest: float) -> float:
+    """Lowest tool-tip height (m) at which an object hanging ``hang`` m below the tip and
+    reaching ``reach`` m around the tool axis clears, by CLEARANCE + BLEND, the bounding
+    boxes of all bodies within ``reach`` of the segment a -> b; at least ``lowest``, at most
+    TRAVEL_Z."""
+    p = world.p
+    skip = _ignored(world) | {world.ground_id}
+    a, b = np.asarray(a_xy, dtype=np.float64), np.asarray(b_xy, dtype=np.float64)
     top = 0.0
-    for hit in p.rayTestBatch(starts, ends):
-        if hit[0] >= 0 and hit[0] not in skip:
-            top = max(top, hit[3][2])
-    return top
+    for i in range(p.getNumBodies()):
+        body = p.getBodyUniqueId(i)
+        if body in skip:
+            continue
+        lo, hi = p.getAABB(body)
+        if hi[2] > top and _segment_hits_box(a, b, np.asarray(lo[:2]) - reach, np.asarray(hi[:2]) + reach):
+            top = hi[2]
+    return float(min(TRAVEL_Z, max(lowest, top + hang + CLEARANCE + BLEND)))
 
 
-def _descend(world, xy, yaw: float, hang: float) -> tuple[bool, str]:
-    """Lower the tool at ``xy`` until contact (of the cup, or of the held object hanging
-    ``hang`` m below the tip). Fast to just above the surfaces found below, then slowly."""
-    robot, cup = world.robot, world.effector
-    half = 0.0
-    if cup.held_id is not None:
-        lo, hi = world.p.getAABB(cup.held_id)
-        half = 0.5 * max(hi[0] - lo[0], hi[1] - lo[1])
-    tip_z = robot.tip_pose()[0][2]
-    surface = _surface_height(world, xy, half, below=tip_z - hang - 1e-3)
-    approach_z = min(tip_z, surface + hang + APPROACH)
-    ok, reason = robot.move_tip((xy[0], xy[1], approach_z), yaw, speed=APPROACH_SPEED,
-                                max_steps=MOVE_BUDGET, until=cup.detect_contact)
-    if not ok or reason == "stopped":
-        return ok, reason
-    # Down to the table, not just below the surface found: a held block may have to
-    # go into a fixture whose walls are what the rays hit.
-    bottom = hang - OVERSHOOT
-    ok, reason = robot.move_tip((xy[0], xy[1], bottom), yaw, speed=CONTACT_SPEED,
-                                max_steps=MOVE_BUDGET, until=cup.detect_contact)
-    if ok and reason != "stopped":
-        return False, f"no contact down to tool height {bottom:.3f} m"
-    return ok, reason
+def _segment_hits_box(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """True if the 2-d segment a -> b meets the axis-aligned box [lo, hi] (slab test)."""
+    t0, t1 = 0.0, 1.0
+    d = b - a
+    for k in range(2):
+        if abs(d[k]) < 1e-12:
+            if a[k] < lo[k] or a[k] > hi[k]:
+                return False
+            continue
+        u, v = (lo[k] - a[k]) / d[k], (hi[k] - a[k]) / d[k]
+        if u > v:
+            u, v = v, u
+        t0, t1 = max(t0, u), min(t1, v)
+        if t0 > t1:
+            return False
+    return True

@@ -170,3 +170,107 @@ def corner_marker(world, xy, box_size, yaw: float = 0.0, color="green") -> int:
     """
     return make_body(world, corner_marker_parts(box_size), (xy[0], xy[1], 0.0), yaw=yaw,
                      color=rgba(color), collision=False)
+
+
+# ------------------------------------------------------------------ rings
+def ring_parts(outer: float, inner: float, height: float, segments: int = 12) -> list[Box]:
+    """A flat ring (centred at the origin) of ``segments`` radial boxes: its hole is a
+    regular polygon of inradius ``inner``, its rim one of inradius ``outer``."""
+    half_width = outer * math.tan(math.pi / segments)  # covers the arc at the rim, no gaps
+    r_mid, half_len = (outer + inner) / 2, (outer - inner) / 2
+    return [Box((half_len, half_width, height / 2), (r_mid * math.cos(phi), r_mid * math.sin(phi), 0.0), yaw=phi)
+            for phi in (2 * math.pi * k / segments for k in range(segments))]
+
+
+# ------------------------------------------------------------ towers of hanoi
+#: Peg spacing along the stand's y axis, peg radius and height above the base (m).
+HANOI_PEG_SPACING, HANOI_PEG_RADIUS, HANOI_PEG_HEIGHT = 0.12, 0.005, 0.06
+#: The stand's base plate: x, y, z extent (m).
+HANOI_BASE = (0.11, 0.35, 0.01)
+#: Disks, smallest first: rim inradii (m); hole inradius and thickness (m).
+HANOI_DISK_RADII = (0.032, 0.040, 0.048)
+HANOI_HOLE, HANOI_DISK_THICKNESS = 0.009, 0.015
+
+
+def hanoi_peg_xy(k: int) -> tuple[float, float]:
+    """(x, y) of peg ``k`` (0, 1, 2) in the stand's frame."""
+    return 0.0, (k - 1) * HANOI_PEG_SPACING
+
+
+def hanoi_stand_parts() -> list:
+    """The base plate (centred at the origin, resting on z = 0) and its three pegs."""
+    bx, by, bz = HANOI_BASE
+    parts = [Box((bx / 2, by / 2, bz / 2), (0.0, 0.0, bz / 2))]
+    for k in range(3):
+        x, y = hanoi_peg_xy(k)
+        parts.append(Cylinder(HANOI_PEG_RADIUS, HANOI_PEG_HEIGHT, (x, y, bz + HANOI_PEG_HEIGHT / 2)))
+    return parts
+
+
+def hanoi_stand(world, xy, yaw: float = 0.0, color="gray") -> int:
+    """The fixed towers-of-hanoi stand; see :func:`hanoi_stand_parts`."""
+    return make_body(world, hanoi_stand_parts(), (xy[0], xy[1], 0.0), yaw=yaw, color=rgba(color), fixed=True)
+
+
+def hanoi_disk_parts(size: int, segments: int = 8) -> list[Box]:
+    """Disk ``size`` (0 smallest .. 2 largest): a ring that slides onto a peg. Its
+    collision is an 8-sided ring (cheap contacts between stacked disks); it is drawn
+    with 16 sides (:func:`hanoi_disk`)."""
+    return ring_parts(HANOI_DISK_RADII[size], HANOI_HOLE, HANOI_DISK_THICKNESS, segments=segments)
+
+
+def hanoi_disk(world, position, size: int, yaw: float = 0.0, color="red", mass: float = 0.1) -> int:
+    """A movable disk centred at ``position`` (x, y, z); see :func:`hanoi_disk_parts`."""
+    return make_body(world, hanoi_disk_parts(size), position, yaw=yaw, mass=mass, color=rgba(color),
+                     visual_parts=hanoi_disk_parts(size, segments=16))
+
+
+# ------------------------------------------------------------------- rope
+#: Rope: beads, collision box half-extent and drawn sphere radius (m), bead mass (kg).
+ROPE_BEADS, BEAD_HALF, BEAD_RADIUS, BEAD_MASS = 20, 0.005, 0.0075, 0.1
+#: Rope length (m) and bead spacing along it (Ravens: 2 * 0.005 * 20 * sqrt 2).
+ROPE_LENGTH = 2 * BEAD_HALF * ROPE_BEADS * math.sqrt(2)
+BEAD_SPACING = ROPE_LENGTH / ROPE_BEADS
+#: Force limit (N) of the links between beads.
+ROPE_LINK_FORCE = 100.0
+
+
+def rope(world, base, direction=(0.0, 0.0, 1.0), end_color=(0.9, 0.9, 0.9, 1.0), color="red") -> list[int]:
+    """A rope of :data:`ROPE_BEADS` beads from ``base`` (x, y, z) along ``direction``.
+
+    Each bead is a rigid body (box collision, sphere drawn) so the suction picks
+    single beads; neighbours are joined by point-to-point constraints halfway between
+    them. The end beads are drawn ``end_color``, the others ``color``. Returns the ids.
+    """
+    p = world.p
+    d = np.asarray(direction, dtype=np.float64)
+    d /= np.linalg.norm(d)
+    col = p.createCollisionShape(p.GEOM_BOX, halfExtents=[BEAD_HALF] * 3)
+    half = (BEAD_SPACING / 2 * d).tolist()
+    beads = []
+    for i in range(ROPE_BEADS):
+        rgba_i = end_color if i in (0, ROPE_BEADS - 1) else rgba(color)
+        vis = p.createVisualShape(p.GEOM_SPHERE, radius=BEAD_RADIUS, rgbaColor=list(rgba_i),
+                                  specularColor=[0, 0, 0])
+        position = (np.asarray(base, dtype=np.float64) + i * BEAD_SPACING * d).tolist()
+        bead = p.createMultiBody(BEAD_MASS, col, vis, basePosition=position)
+        p.changeDynamics(bead, -1, lateralFriction=0.5)
+        if beads:
+            link = p.createConstraint(beads[-1], -1, bead, -1, p.JOINT_POINT2POINT, [0, 0, 0],
+                                      parentFramePosition=half, childFramePosition=[-h for h in half])
+            p.changeConstraint(link, maxForce=ROPE_LINK_FORCE)
+        beads.append(world.add_body(bead, "rigid"))
+    return beads
+
+
+def square_outline_parts(side: float = ROPE_LENGTH, width: float = 0.005, thickness: float = 0.001) -> list[Box]:
+    """Three sides of a square of ``side`` centred at the origin, open at +x."""
+    h, z = side / 2, thickness / 2
+    return [Box((width / 2, h + width / 2, z), (-h, 0.0, z)),
+            Box((h, width / 2, z), (0.0, h, z)), Box((h, width / 2, z), (0.0, -h, z))]
+
+
+def square_outline(world, xy, yaw: float = 0.0, color="green") -> int:
+    """The manipulating-rope target outline: visual only (no collision), static."""
+    return make_body(world, square_outline_parts(), (xy[0], xy[1], 0.0), yaw=yaw, color=rgba(color),
+                     collision=False)

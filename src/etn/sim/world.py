@@ -63,7 +63,19 @@ class World:
 
     # ------------------------------------------------------------------ scene
     def reset(self) -> None:
-        """Empty the scene, then add the ground, the robot at home and the effector."""
+        """Empty the scene, then add the ground, the robot at home and the effector.
+
+        The first reset builds everything; later ones keep the ground, the robot and
+        its effector (loading the Panda's meshes is most of a rebuild's cost) and
+        remove everything else: every other body and constraint, newest first (so
+        PyBullet hands the same ids out again in the same order). The robot is then
+        teleported to its stored home posture with zero velocity, so every episode
+        starts from the same state (tests/sim/test_world.py checks that an episode
+        is bit-for-bit the same in a fresh world and in a reused one).
+        """
+        if self.robot is not None and self.effector is not None:
+            self._clear_scene()
+            return
         p = self.p
         p.resetSimulation()
         p.setGravity(0.0, 0.0, -9.8)
@@ -85,6 +97,39 @@ class World:
             if not self.robot.go_home():
                 raise RuntimeError("the robot could not reach its home pose")
             self.effector.snap()
+        self._keep_bodies = {self.ground_id, *self._infrastructure()}
+        self._keep_constraints = set(self._infrastructure_constraints())
+
+    def _infrastructure(self) -> list[int]:
+        if self.robot is None:
+            return []
+        return [self.robot.pedestal, self.robot.body, self.effector.cup]
+
+    def _infrastructure_constraints(self) -> list[int]:
+        return [] if self.effector is None else [self.effector.mount]
+
+    def _clear_scene(self) -> None:
+        """Remove every body and constraint but the ground and the robot; robot home."""
+        p = self.p
+        self.effector.release()
+        constraints = [p.getConstraintUniqueId(i) for i in range(p.getNumConstraints())]
+        for c in sorted(constraints, reverse=True):
+            if c not in self._keep_constraints:
+                p.removeConstraint(c)
+        bodies = [p.getBodyUniqueId(i) for i in range(p.getNumBodies())]
+        for b in sorted(bodies, reverse=True):
+            if b not in self._keep_bodies:
+                p.removeBody(b)
+        self._kinds = {}
+        self.camera_hidden_ids = [self.robot.body, self.effector.cup]
+        self.steps = 0
+        body = self.robot.body
+        for joint in range(7, p.getNumJoints(body)):  # the (unused) fingers drift a little
+            if p.getJointInfo(body, joint)[2] != p.JOINT_FIXED:
+                p.resetJointState(body, joint, 0.0, 0.0)
+        if not self.robot.go_home():
+            raise RuntimeError("the robot could not reach its home pose")
+        self.effector.snap()
 
     def _make_ground(self) -> int:
         """An infinite collision plane at exactly z = 0 (exact resting heights).
@@ -141,16 +186,19 @@ class World:
     # --------------------------------------------------------------- dynamics
     def step(self, n: int = 1) -> None:
         """Advance the simulation by ``n`` steps of 1/hz s."""
+        cid = self.p._client
         for _ in range(int(n)):
-            self.p.stepSimulation()
+            pybullet.stepSimulation(physicsClientId=cid)
         self.steps += int(n)
 
     def is_at_rest(self, speed: float = REST_SPEED) -> bool:
         """True if every rigid body's linear speed is below ``speed`` (m/s)."""
-        for b in self.rigid_ids:
-            v, _ = self.p.getBaseVelocity(b)
-            if np.linalg.norm(v) >= speed:
-                return False
+        cid, limit = self.p._client, speed * speed
+        for b, kind in self._kinds.items():
+            if kind == "rigid":
+                v = pybullet.getBaseVelocity(b, physicsClientId=cid)[0]
+                if v[0] * v[0] + v[1] * v[1] + v[2] * v[2] >= limit:
+                    return False
         return True
 
     def settle(self, max_steps: int = 2000, speed: float = REST_SPEED) -> bool:

@@ -165,8 +165,8 @@ class Task:
     max_steps = 10
     effector = "suction"
     primitive = "pick_place"
-    #: "train" or "test": for tasks whose assets differ by split (Ravens' assembling-kits);
-    #: the four tasks here ignore it.
+    #: "train" or "test": for tasks whose assets differ by split; only assembling-kits
+    #: uses it (train shapes 0-13, test shapes 14-19), the others ignore it.
     mode = "train"
 
     def __init__(self):
@@ -175,6 +175,7 @@ class Task:
         self.total = 0.0
         self.sizes: dict[int, tuple[float, float, float]] = {}
         self._occupied = np.zeros(geometry.HEIGHTMAP_SHAPE, dtype=bool)
+        self.rng: np.random.Generator | None = None
 
     # ---------------------------------------------------------------- scene
     def reset(self, world, rng: np.random.Generator) -> None:
@@ -184,6 +185,14 @@ class Task:
         self.total = 0.0
         self.sizes = {}
         self._occupied = np.zeros(geometry.HEIGHTMAP_SHAPE, dtype=bool)
+        self.rng = rng  # the scene's generator, kept for what the task adds later (after_step)
+
+    def after_step(self, world) -> bool:
+        """Called by the environment after every action, once the scene has settled and
+        the reward was taken: a task may change the scene here (palletizing-boxes spawns
+        its next box), drawing from ``self.rng`` only. Returns True if it changed
+        anything, so that the environment lets the scene settle again."""
+        return False
 
     def random_pose(self, rng: np.random.Generator, footprint, reserve: bool = True):
         """A collision-free planar pose (x, y, yaw) for a body, or ``None`` if none fits.
@@ -301,13 +310,17 @@ class Task:
         tool at yaw 0, and place it so that it lands exactly on that target. Among
         targets equally near, and among the equivalent yaws of a symmetric object, the
         one needing the least rotation is used. ``None`` if nothing is left or the
-        object is hidden.
+        object is hidden. Zone goals are served through their ``targets`` (the slots
+        the objects are meant for); a zone goal without targets has no oracle here.
         """
-        if not self.goals or self.goals[0].metric != "pose":
+        if not self.goals:
             return None
-        from etn.sim.camera import render
+        return self.goal_oracle(world, rng, self.goals[0])
 
-        goal = self.goals[0]
+    def goal_oracle(self, world, rng: np.random.Generator, goal: Goal):
+        """:meth:`oracle` for ``goal`` (tasks may pass a variant of ``goals[0]``)."""
+        if len(goal.targets) == 0:
+            return None
         poses = [planar_pose(world, obj) for obj in goal.objects]
         matches = goal.matches.copy()
         done = np.zeros(len(poses), dtype=bool)
@@ -330,19 +343,41 @@ class Task:
             candidates.append((dists.min(), i, near[int(np.argmin(turns))]))
         if not candidates:
             return None
-        segmentation = render(world)["segmentation"]
+        segmentation = self.segmentation(world)
         for _, i, target in sorted(candidates, key=lambda c: -c[0]):
-            pixels = _pick_pixels(segmentation == goal.objects[i])
+            pixels = self.pick_pixels(world, goal.objects[i], segmentation == goal.objects[i])
             if len(pixels):
                 break
         else:
             return None
+        return self.place_action(rng, pixels, poses[i], target, goal.symmetries[i], goal.rotations)
+
+    @staticmethod
+    def segmentation(world) -> np.ndarray:
+        """Body ids seen from above, (320, 160) int32 (-1: the table)."""
+        from etn.sim.camera import render
+
+        return render(world)["segmentation"]
+
+    def pick_pixels(self, world, body: int, mask: np.ndarray) -> np.ndarray:
+        """(u, v) heightmap cells where the oracle may pick ``body``, seen as ``mask``:
+        by default its visible cells at least 1 cm inside its outline (or the most
+        interior ones). Tasks override this where some of them are bad grasps."""
+        return _pick_pixels(mask)
+
+    @staticmethod
+    def place_action(rng: np.random.Generator, pixels, obj, target, symmetry: float = 2 * math.pi,
+                     rotations: bool = True) -> dict[str, np.ndarray]:
+        """The pick-and-place that lands an object at planar pose ``obj`` on ``target``.
+
+        Picks at a random cell of ``pixels`` with the tool at yaw 0; the place keeps the
+        grasp offset. With ``rotations`` the object turns to the equivalent (modulo
+        ``symmetry``) target yaw nearest its own, else it keeps its yaw.
+        """
         u, v = pixels[rng.integers(len(pixels))]
         pick = np.array([*geometry.pixel_to_world((u, v)), 0.0])
-        obj = poses[i]
-        if goal.rotations:  # the equivalent target yaw nearest the object's yaw
-            target = np.array([target[0], target[1],
-                               obj[2] + symmetric_yaw_error(obj[2], target[2], goal.symmetries[i])])
+        if rotations:  # the equivalent target yaw nearest the object's yaw
+            target = np.array([target[0], target[1], obj[2] + symmetric_yaw_error(obj[2], target[2], symmetry)])
         else:
             target = np.array([target[0], target[1], obj[2]])
         place = compose(target, inverse(compose(inverse(pick), obj)))

@@ -10,6 +10,11 @@ TASKS: dict[str, str] = {
     "place-red-in-green": "etn.tasks.place_red_in_green:PlaceRedInGreen",
     "align-box-corner": "etn.tasks.align_box_corner:AlignBoxCorner",
     "stack-block-pyramid": "etn.tasks.stack_block_pyramid:StackBlockPyramid",
+    "towers-of-hanoi": "etn.tasks.towers_of_hanoi:TowersOfHanoi",
+    "assembling-kits": "etn.tasks.assembling_kits:AssemblingKits",
+    "packing-boxes": "etn.tasks.packing_boxes:PackingBoxes",
+    "palletizing-boxes": "etn.tasks.palletizing_boxes:PalletizingBoxes",
+    "manipulating-rope": "etn.tasks.manipulating_rope:ManipulatingRope",
 }
 
 

@@ -1,0 +1,85 @@
+"""packing-boxes: pack the boxes into a brown container that they fill exactly.
+
+The container's inner size is random (x, y 5-30 cm, 5 cm high); its floor is cut by
+a random k-d partition into boxes (every side at least 5 cm unless the container
+is smaller, 1 cm between boxes and to the walls), which are scattered with random
+poses. Zone metric: the share of the boxes' points inside the container. The oracle
+puts each box on its slot of the partition.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from etn.sim import shapes
+from etn.sim.objects import Box, make_body
+from etn.tasks.base import Goal, Task, compose
+
+#: Container: inner side range, wall height and thickness, floor thickness (m).
+SIDE_RANGE = (0.05, 0.3)
+HEIGHT, WALL, FLOOR = 0.05, 0.005, 0.002
+#: Boxes: smallest side produced by a cut, gap between boxes and to the walls (m).
+MIN_SIDE, MARGIN = 0.05, 0.01
+BOX_COLORS = ("blue", "red", "green", "orange", "yellow", "purple", "pink", "cyan", "gray")
+#: Scenes whose boxes do not all fit on the table are drawn again (a new container).
+MAX_TRIES = 20
+
+
+def kd_partition(rng, lo, hi, min_side: float = MIN_SIDE, margin: float = MARGIN) -> list[tuple]:
+    """Split the rectangle [lo, hi] (2-d, m) recursively into cells (lo, hi).
+
+    A side longer than ``2 min_side + margin`` may be cut (one of the long sides,
+    uniformly); the cut leaves at least ``min_side`` on each side and a ``margin`` gap.
+    """
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    axes = np.flatnonzero(hi - lo > 2 * min_side + margin)
+    if len(axes) == 0:
+        return [(lo, hi)]
+    axis = int(rng.choice(axes))
+    cut = rng.uniform(lo[axis] + min_side + margin / 2, hi[axis] - min_side - margin / 2)
+    hi_a, lo_b = hi.copy(), lo.copy()
+    hi_a[axis], lo_b[axis] = cut - margin / 2, cut + margin / 2
+    return kd_partition(rng, lo, hi_a, min_side, margin) + kd_partition(rng, lo_b, hi, min_side, margin)
+
+
+def container_parts(sx: float, sy: float) -> list[Box]:
+    """A floor and four walls around an inner area sx x sy centred at the origin."""
+    ox, oy = sx / 2 + WALL, sy / 2 + WALL
+    z = HEIGHT / 2
+    return [Box((ox, oy, FLOOR / 2), (0.0, 0.0, FLOOR / 2)),
+            Box((WALL / 2, oy, z), (ox - WALL / 2, 0.0, z)), Box((WALL / 2, oy, z), (-ox + WALL / 2, 0.0, z)),
+            Box((sx / 2, WALL / 2, z), (0.0, oy - WALL / 2, z)), Box((sx / 2, WALL / 2, z), (0.0, -oy + WALL / 2, z))]
+
+
+class PackingBoxes(Task):
+    name = "packing-boxes"
+    max_steps = 20
+
+    def reset(self, world, rng):
+        super().reset(world, rng)
+        for _ in range(MAX_TRIES):
+            self._occupied[:] = False
+            size = rng.uniform(SIDE_RANGE[0], SIDE_RANGE[1], 2)
+            container = self.random_pose(rng, (size[0] + 2 * WALL, size[1] + 2 * WALL))
+            inner = size / 2 - MARGIN / 2
+            cells = kd_partition(rng, -inner, inner)
+            poses = [self.random_pose(rng, tuple(hi - lo)) for lo, hi in cells]
+            if container is not None and all(p is not None for p in poses):
+                break
+        else:
+            raise RuntimeError(f"{self.name}: no scene fits the table in {MAX_TRIES} tries")
+        make_body(world, container_parts(*size), container[:2], yaw=container[2], color=shapes.rgba("brown"),
+                  fixed=True)
+        boxes, targets = [], []
+        for (lo, hi), pose in zip(cells, poses):
+            extent = (*(hi - lo), HEIGHT - FLOOR)
+            color = BOX_COLORS[int(rng.integers(len(BOX_COLORS)))]
+            box = shapes.box(world, pose[:2], extent, pose[2], color=color)
+            self.sizes[box] = extent
+            boxes.append(box)
+            targets.append(compose(container, (*((lo + hi) / 2), 0.0)))
+        n = len(boxes)
+        self.goals.append(Goal(boxes, [math.pi] * n, np.eye(n), targets, metric="zone",
+                               zone_pose=container, zone_size=tuple(size)))

@@ -1,0 +1,128 @@
+"""palletizing-boxes: stack 18 boxes, arriving one at a time, on a pallet (zone metric).
+
+The pallet is fixed at (0.5, 0.25). The boxes (about 9 x 5.7 x 5.7 cm) make a
+0.19 m cube of 3 layers of 2 x 3, each layer turned by 90 degrees. They wait out of
+sight; one is dropped at (0.5, -0.25, 0.1) with a random yaw whenever no box is in
+the spawn half (y in [-0.5, 0]) of the workspace. Zone metric: the share of the
+boxes' points over the pallet's 0.3 x 0.25 zone (boxes not yet spawned count as
+outside). Once all 18 have spawned, the episode ends after the next action.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from etn.sim.objects import Box, make_body
+from etn.tasks.base import Goal, Task, planar_pose
+
+PALLET_POSE = np.array([0.5, 0.25, 0.0])
+#: The pallet: deck extent (m), deck thickness and runner height (m).
+PALLET_SIZE, DECK, RUNNER = (0.3, 0.25), 0.008, 0.012
+ZONE_SIZE = (0.3, 0.25)
+#: The stack: edge of the cube, gap between boxes (m), boxes per (x, y, z).
+STACK, GAP, STACK_DIM = 0.19, 0.01, (2, 3, 3)
+#: One box: the long side (x) and the two short ones (m).
+BOX_SIZE = ((STACK - GAP) / 2, (STACK - 2 * GAP) / 3, (STACK - 2 * GAP) / 3)
+SPAWN_XYZ = (0.5, -0.25, 0.1)
+#: A box is in the spawn area when x is in the workspace and y in this range.
+SPAWN_Y = (-0.5, 0.0)
+#: A slot is taken when a box centre is this close to it, in xy and in z (m).
+SLOT_TOL = 0.02
+#: Light wood for the pallet; the boxes get random cardboard shades.
+PALLET_RGBA = (0.82, 0.72, 0.52, 1.0)
+
+
+def pallet_parts() -> list[Box]:
+    """A deck on three runners along x, resting on z = 0, centred at the origin."""
+    sx, sy = PALLET_SIZE
+    parts = [Box((sx / 2, sy / 2, DECK / 2), (0.0, 0.0, RUNNER + DECK / 2))]
+    for y in (-(sy / 2 - 0.02), 0.0, sy / 2 - 0.02):
+        parts.append(Box((sx / 2, 0.02, RUNNER / 2), (0.0, y, RUNNER / 2)))
+    return parts
+
+
+def stack_slots() -> list[np.ndarray]:
+    """(x, y, z, yaw) of the 18 box slots in the pallet's frame, in building order (bottom
+    layer first). Even layers have the boxes' long sides along x, odd ones along y."""
+    lx, sy, sz = BOX_SIZE
+    slots = []
+    for k in range(STACK_DIM[2]):
+        along = [(i - 0.5) * (lx + GAP) for i in range(2)]
+        across = [(j - 1) * (sy + GAP) for j in range(3)]
+        z = RUNNER + DECK + (k + 0.5) * sz
+        for a in along:
+            for b in across:
+                slots.append(np.array([a, b, z, 0.0]) if k % 2 == 0 else np.array([b, a, z, math.pi / 2]))
+    return slots
+
+
+class PalletizingBoxes(Task):
+    name = "palletizing-boxes"
+    max_steps = 30
+
+    def reset(self, world, rng):
+        super().reset(world, rng)
+        self.reserve(PALLET_POSE, PALLET_SIZE)
+        make_body(world, pallet_parts(), PALLET_POSE[:2], yaw=PALLET_POSE[2], color=PALLET_RGBA, fixed=True)
+        self.slots = [s + np.array([*PALLET_POSE[:2], 0.0, PALLET_POSE[2]]) for s in stack_slots()]
+        self.boxes = []
+        for i in range(len(self.slots)):  # out of sight, resting on the ground, until spawned
+            hidden = (10.0 + 0.15 * (i % 6), 0.15 * (i // 6), BOX_SIZE[2] / 2)
+            color = (0.45 + 0.15 * rng.random(), 0.3 + 0.1 * rng.random(), 0.2 + 0.05 * rng.random(), 1.0)
+            box = make_body(world, [Box(tuple(s / 2 for s in BOX_SIZE))], hidden, color=color)
+            self.sizes[box] = BOX_SIZE
+            self.boxes.append(box)
+        self.waiting = list(self.boxes)
+        n = len(self.boxes)
+        targets = [(s[0], s[1], s[3]) for s in self.slots]
+        self.goals.append(Goal(self.boxes, [math.pi] * n, np.ones((n, n)), targets, metric="zone",
+                               zone_pose=PALLET_POSE, zone_size=ZONE_SIZE))
+        self._spawn(world)
+
+    def _spawn(self, world) -> None:
+        box = self.waiting.pop(0)
+        quat = world.p.getQuaternionFromEuler([0, 0, self.rng.uniform(0, 2 * math.pi)])
+        world.p.resetBasePositionAndOrientation(box, SPAWN_XYZ, quat)
+        world.p.resetBaseVelocity(box, [0, 0, 0], [0, 0, 0])
+
+    def _in_spawn_area(self, world, box) -> bool:
+        x, y, _ = world.pose(box)[0]
+        return 0.25 <= x <= 0.75 and SPAWN_Y[0] <= y <= SPAWN_Y[1]
+
+    def after_step(self, world):
+        if not self.waiting:  # the last box has had its step: the episode ends
+            self.goals = []
+            return False
+        if any(self._in_spawn_area(world, b) for b in self.boxes):
+            return False
+        self._spawn(world)
+        return True
+
+    def _slot_taken(self, world, slot) -> bool:
+        for box in self.boxes:
+            pos = world.pose(box)[0]
+            if math.hypot(pos[0] - slot[0], pos[1] - slot[1]) < SLOT_TOL and abs(pos[2] - slot[2]) < SLOT_TOL:
+                return True
+        return False
+
+    def oracle(self, world, rng):
+        """The next free slot, in building order, for a spawned box that is on no slot."""
+        if not self.goals:
+            return None
+        free = [s for s in self.slots if not self._slot_taken(world, s)]
+        spawned = [b for b in self.boxes if b not in self.waiting]
+        loose = [b for b in spawned if not any(
+            math.hypot(*(world.pose(b)[0][:2] - s[:2])) < SLOT_TOL and abs(world.pose(b)[0][2] - s[2]) < SLOT_TOL
+            for s in self.slots)]
+        if not free or not loose:
+            return None
+        segmentation = self.segmentation(world)
+        for box in loose:
+            pixels = self.pick_pixels(world, box, segmentation == box)
+            if len(pixels):
+                slot = free[0]
+                return self.place_action(rng, pixels, planar_pose(world, box), (slot[0], slot[1], slot[3]),
+                                         math.pi)
+        return None

@@ -1,0 +1,61 @@
+"""The simulator benchmark's side-by-side Ravens cost model, on the real environment."""
+
+from __future__ import annotations
+
+import io
+import sys
+from pathlib import Path
+
+try:
+    import etn  # noqa: F401
+except ImportError:  # run from the source tree
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "src"))
+
+import numpy as np
+import pytest
+from rich.console import Console
+
+from etn.bench import sim
+
+
+@pytest.mark.slow
+def test_ravens_model_runs_beside_our_episodes():
+    result = sim.run("block-insertion", 1, ravens_episodes=1)
+    assert result["success_rate"] == 1.0 and result["mean_sim_steps"] > 0
+    assert result["ravens_model_episodes"] == 1
+    assert result["ravens_model_obs_per_episode"] == 2  # after reset() and after the one step
+    assert result["ravens_model_success_rate"] == 1.0  # its schedule solves the scene too
+    assert result["ravens_model_ik_calls"] > 200  # one per millimetre of both descents
+    assert result["ravens_model_episode_s"] == pytest.approx(
+        2 * result["ravens_model_obs_s"] + result["ravens_model_motion_s"])
+    assert result["speedup_vs_ravens_model"] == pytest.approx(
+        result["ravens_model_episode_s"] / result["our_episode_s_same_seeds"])
+    assert result["speedup_vs_ravens_model"] > 1
+    buf = io.StringIO()
+    sim.print_result(result, console=Console(file=buf, width=200))
+    text = buf.getvalue()
+    assert "Ravens MODEL" in text and "not a measurement of Google's code" in text
+
+
+def test_ravens_cameras_see_the_scene_and_the_robot():
+    from etn.env import EtnEnv
+
+    env = EtnEnv("block-insertion")
+    try:
+        env.reset(seed=1)
+        model = sim.RavensModel(env.world)
+        model.add_scenery()
+        robot, block = env.world.robot.body, env.task.goals[0].objects[0]
+        seen = set()
+        for position, euler in sim.RAVENS_CAMERAS:
+            color, depth, segm = model.render_camera(position, euler)
+            assert color.shape == (480, 640, 3) and color.dtype == np.uint8 and depth.shape == (480, 640)
+            assert 0.01 <= depth.min() and depth.max() <= 10.0
+            seen |= set(np.unique(segm).tolist())
+        assert {robot, block} <= seen  # the robot is in view, as in Ravens
+        # Our own heightmap camera does not see the added scenery.
+        from etn.sim import camera
+
+        assert camera.render(env.world)["depth"].max() < 0.1
+    finally:
+        env.close()
