@@ -41,6 +41,8 @@ def evaluate_agent(
     from etn.env import EtnEnv
 
     env = EtnEnv(task)
+    if hasattr(env.task, "mode"):
+        env.task.mode = "test"  # held-out objects where the task has them (assembling-kits)
     totals, failures = [], 0
     seeds = test_seeds(episodes, seed_start)
     bar = tqdm(seeds, disable=not progress, desc=f"evaluate {task}", unit="ep", dynamic_ncols=True)

@@ -109,6 +109,13 @@ def test_failing_agents_become_error_rows_and_the_table_renders(monkeypatch):
     assert "1.00x" in text and "5 MB" in text and "error: RuntimeError: out of memory" in text
 
 
+def test_none_means_all_agents(monkeypatch):
+    seen = []
+    monkeypatch.setattr(bench, "_run", lambda sizes, agents, *a: seen.append((sizes, agents)) or [])
+    assert bench.run(sizes=None, agents=None) == []
+    assert seen == [(registry.SIZES, bench.DEFAULT_AGENTS)]
+
+
 def test_unknown_names_are_rejected():
     with pytest.raises(ValueError):
         bench.run(agents=("nope",))

@@ -31,6 +31,11 @@ def test_ravens_model_runs_beside_our_episodes():
     assert result["speedup_vs_ravens_model"] == pytest.approx(
         result["ravens_model_episode_s"] / result["our_episode_s_same_seeds"])
     assert result["speedup_vs_ravens_model"] > 1
+    # The oracle's own renders, apart: two to build the scene, one for the action.
+    assert result["ravens_model_oracle_renders"] == 3 and result["ravens_model_oracle_render_s"] > 0
+    assert result["ravens_model_episode_with_oracle_s"] == pytest.approx(
+        result["ravens_model_episode_s"] + 3 * result["ravens_model_oracle_render_s"])
+    assert result["speedup_vs_ravens_model_with_oracle"] > result["speedup_vs_ravens_model"]
     buf = io.StringIO()
     sim.print_result(result, console=Console(file=buf, width=200))
     text = buf.getvalue()

@@ -96,3 +96,17 @@ def test_reset_keeps_the_robot_and_replays_episodes_exactly():
     finally:
         fresh.close()
         reused.close()
+
+
+def test_reused_world_is_rebuilt_now_and_then_without_changing_episodes():
+    world = World()
+    world.REBUILD_EVERY = 2
+    try:
+        results = [_scripted_episode(world, (0.45, 0.2), (0.6, -0.25), -1.2) for _ in range(4)]
+        assert world.rebuilds == 1  # resets 1, 2 kept the robot, 3 rebuilt, 4 kept it
+        for steps, pose, ids in results[1:]:
+            assert (steps, ids) == results[0][0::2]
+            for u, v in zip(pose, results[0][1]):
+                np.testing.assert_array_equal(u, v)
+    finally:
+        world.close()

@@ -14,7 +14,7 @@ from etn.data.demos import make_demo_env, run_episode
 from etn.sim import kit_shapes, shapes
 from etn.sim.objects import Box, Cylinder
 from etn.tasks import make_task
-from etn.tasks.base import compose, planar_pose
+from etn.tasks.base import planar_pose
 from etn.tasks.packing_boxes import MARGIN, MIN_SIDE, kd_partition
 from etn.tasks.palletizing_boxes import BOX_SIZE, PALLET_POSE, ZONE_SIZE
 from etn.tasks.towers_of_hanoi import hanoi_moves

@@ -4,10 +4,11 @@ For each size all agents are built in one process and timed *interleaved* within
 their comparison group (suction agents with the Transporter, gripper agents with the
 Transporter gripper): after a warm-up, every round runs one call of every agent of
 the group (in an order rotated each round) and the medians of ``repeats`` rounds are
-reported. On a shared machine other load
-then slows every agent alike, so the ratios stay meaningful even when the absolute
-times do not (measuring agents one after another, 2x swings between identical
-sub-models were seen under load).
+reported. On a shared machine other load then slows every agent alike, so the ratios
+stay meaningful even when the absolute times do not (measuring agents one after
+another, 2-10x swings between identical sub-models were seen under load). With 2+
+threads on an oversubscribed CPU, OpenMP spin-waiting inflates both wall and CPU time
+unevenly; ``threads=1`` makes ``step_cpu_s`` close to the pure compute time.
 
 * ``params``: trainable scalars of all the agent's modules;
 * ``step_s``: one training step on random (B, 4, 320, 160) inputs (normalised scale),
@@ -25,8 +26,8 @@ sub-models were seen under load).
   activations, gradients (freed between steps) and temporaries of one call.
   ``train_mb`` adds what stays resident for training, weights and Adam's two
   moments (12 bytes per parameter). The Python/torch runtime (~0.3 GB) is not
-  included. Where the high-water mark cannot be reset, no memory is reported. On CUDA: ``torch.cuda.max_memory_allocated``
-  above the allocation before the call;
+  included. Where the high-water mark cannot be reset, no memory is reported. On
+  CUDA: ``torch.cuda.max_memory_allocated`` above the allocation before the call;
 * ``vs_transporter``: ``step_s`` divided by the Transporter's (suction agents) or
   the Transporter gripper's (gripper agents) at the same size and batch.
 
@@ -315,6 +316,8 @@ def run(
 
     from etn.models.registry import AGENTS, SIZES
 
+    agents = tuple(agents) if agents else DEFAULT_AGENTS  # None or () -> all
+    sizes = tuple(sizes) if sizes else SIZES
     for a in agents:
         if a not in AGENTS:
             raise ValueError(f"unknown agent {a!r}; expected some of {list(AGENTS)}")

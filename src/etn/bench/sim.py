@@ -50,10 +50,16 @@ Ravens' ``environment.py`` / ``tasks/primitives.py``, a modelled episode is:
   + the measured wall time of its emulated motion (IK, Python control loop and
   physics). The model leaves out costs Ravens also has, so it *understates* Ravens'
   time: its ``reset()`` (``resetSimulation`` and reloading the UR5, plane and
-  workspace URDFs), the oracle's own renders (``get_true_image`` per action and per
-  object placed while building a scene), and the UR5 being a different robot.
+  workspace URDFs), the oracle's own renders, and the UR5 being a different robot.
   Differences in the other direction: our Panda has 7 joints to Ravens' UR5's 6,
   and PyBullet's IK is run on it.
+* The oracle's renders, reported apart (``ravens_model_oracle_renders``,
+  ``ravens_model_episode_with_oracle_s``, ``speedup_vs_ravens_model_with_oracle``):
+  Ravens' ``get_true_image`` renders its ``cameras.Oracle`` view (640 x 480,
+  f = 630000 px, from (0.5, 0, 1000) looking down, near 999.7 m, far 1001 m, also
+  through ``render_camera`` with ``shadow=1``) once per ``get_random_pose`` while
+  building a scene (counted here as one per body the task creates) and once per
+  oracle action. One such render is timed per modelled episode.
 
 ``speedup_vs_ravens_model`` = mean ``ravens_model_episode_s`` / mean of our episode
 times on the same seeds. ``ravens_episodes`` (default: up to 5 of the seeds) bounds
@@ -81,6 +87,10 @@ RAVENS_CAMERAS = (
 RAVENS_IMAGE_SIZE = (480, 640)  # (H, W)
 RAVENS_FOCAL = 450.0
 RAVENS_ZRANGE = (0.01, 10.0)
+#: Ravens' oracle camera (``cameras.Oracle``): pose, focal length (px), depth range (m).
+RAVENS_ORACLE = ((0.5, 0.0, 1000.0), (0.0, math.pi, -math.pi / 2))
+RAVENS_ORACLE_FOCAL = 63e4
+RAVENS_ORACLE_ZRANGE = (999.7, 1001.0)
 #: PickPlace: approach/retreat height (m), movej speed (rad per step), descent step (m).
 RAVENS_HEIGHT = 0.32
 RAVENS_SPEED = 0.01
@@ -112,6 +122,8 @@ def run(task: str = "block-insertion", episodes: int = 20, seed_start: int = 1, 
          "ravens_model_motion_s": 1.7, "ravens_model_sim_steps": 2500.0,
          "ravens_model_success_rate": 1.0, "our_episode_s_same_seeds": 0.15,
          "speedup_vs_ravens_model": 20.0,
+         "ravens_model_oracle_renders": 3.0, "ravens_model_oracle_render_s": 0.1,
+         "ravens_model_episode_with_oracle_s": 3.4, "speedup_vs_ravens_model_with_oracle": 22.0,
          "seeds": [...], "rewards": [...]}
 
     ``ravens_episodes``: how many of the seeds (the first ones) also get a modelled Ravens
@@ -184,6 +196,13 @@ def run(task: str = "block-insertion", episodes: int = 20, seed_start: int = 1, 
             "ravens_model_success_rate": float(np.mean([m["total_reward"] > SUCCESS_THRESHOLD for m in model])),
             "our_episode_s_same_seeds": ours,
             "speedup_vs_ravens_model": ravens / ours if ours > 0 else float("inf"),
+        })
+        with_oracle = float(np.mean([m["episode_s"] + m["oracle_renders"] * m["oracle_render_s"] for m in model]))
+        out.update({
+            "ravens_model_oracle_renders": float(np.mean([m["oracle_renders"] for m in model])),
+            "ravens_model_oracle_render_s": float(np.mean([m["oracle_render_s"] for m in model])),
+            "ravens_model_episode_with_oracle_s": with_oracle,
+            "speedup_vs_ravens_model_with_oracle": with_oracle / ours if ours > 0 else float("inf"),
         })
     out["wall_s"] = float(time.perf_counter() - wall0)
     out["seeds"] = seeds
@@ -261,6 +280,27 @@ class RavensModel:
         depth = (2.0 * znear * zfar) / depth
         segm = np.uint8(segm).reshape(height, width)
         return color, depth, segm
+
+    def render_oracle(self) -> float:
+        """Seconds of one render of Ravens' oracle camera (``get_true_image``)."""
+        pb, cid = self.pb, self.cid
+        (height, width), (znear, zfar) = RAVENS_IMAGE_SIZE, RAVENS_ORACLE_ZRANGE
+        t0 = time.perf_counter()
+        rotm = np.float32(pb.getMatrixFromQuaternion(pb.getQuaternionFromEuler(RAVENS_ORACLE[1]))).reshape(3, 3)
+        lookdir = (rotm @ np.float32([0, 0, 1]).reshape(3, 1)).reshape(-1)
+        updir = (rotm @ np.float32([0, -1, 0]).reshape(3, 1)).reshape(-1)
+        position = np.asarray(RAVENS_ORACLE[0])
+        viewm = pb.computeViewMatrix(position, position + lookdir, updir)
+        fovh = 180 * np.arctan((height / 2) / RAVENS_ORACLE_FOCAL) * 2 / np.pi
+        projm = pb.computeProjectionMatrixFOV(fovh, width / height, znear, zfar)
+        _, _, color, depth, segm = pb.getCameraImage(
+            width=width, height=height, viewMatrix=viewm, projectionMatrix=projm, shadow=1,
+            flags=pb.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX, renderer=pb.ER_TINY_RENDERER,
+            physicsClientId=cid)
+        np.array(color, dtype=np.uint8).reshape(height, width, 4)
+        np.array(depth).reshape(height, width)
+        np.uint8(segm).reshape(height, width)
+        return time.perf_counter() - t0
 
     def observe(self) -> float:
         """Seconds taken by one Ravens observation (three cameras)."""
@@ -369,15 +409,18 @@ def ravens_model_episode(env, seed: int) -> dict:
     The scene is ``env.reset(seed)``'s (not timed: Ravens' reset is not modelled); the
     oracle (not timed) picks the actions. Returns ``episode_s`` (observations + motion),
     ``observations``, ``observations_s``, ``motion_s``, ``sim_steps``, ``ik_calls``,
-    ``actions`` and ``total_reward``.
+    ``actions``, ``total_reward``, and apart ``oracle_renders`` (how many the scene and
+    the actions cost Ravens) and ``oracle_render_s`` (one of them, timed).
     """
     from etn.env import parse_action
 
     inner = getattr(env, "unwrapped", env)
     inner.reset(seed=int(seed))
     world, task = inner.world, inner.task
+    scene_bodies = len(world.rigid_ids) + len(world.fixed_ids) + len(world.deformable_ids)
     model = RavensModel(world)
     model.add_scenery()
+    oracle_s = model.render_oracle()
     obs_s = [model.observe()]  # reset() ends with step(): one observation
     motion_s, total, actions = 0.0, 0.0, 0
     for _ in range(int(task.max_steps)):
@@ -400,7 +443,8 @@ def ravens_model_episode(env, seed: int) -> dict:
             break
     return {"episode_s": float(sum(obs_s) + motion_s), "observations": len(obs_s),
             "observations_s": float(sum(obs_s)), "motion_s": float(motion_s), "sim_steps": model.steps,
-            "ik_calls": model.ik_calls, "actions": actions, "total_reward": float(total)}
+            "ik_calls": model.ik_calls, "actions": actions, "total_reward": float(total),
+            "oracle_renders": scene_bodies + actions, "oracle_render_s": float(oracle_s)}
 
 
 def print_result(result: dict, console=None) -> None:
@@ -438,6 +482,10 @@ def print_result(result: dict, console=None) -> None:
             ("  model: oracle success rate", f"{result['ravens_model_success_rate']:.1%}"),
             ("ours on the same seeds: seconds / episode", f"{result['our_episode_s_same_seeds']:.3g}"),
             ("speed-up vs the Ravens MODEL", f"{result['speedup_vs_ravens_model']:.3g}x"),
+            ("  model + oracle renders: renders x s each",
+             f"{result['ravens_model_oracle_renders']:.3g} x {result['ravens_model_oracle_render_s']:.3g}"),
+            ("  model + oracle renders: seconds / episode", f"{result['ravens_model_episode_with_oracle_s']:.3g}"),
+            ("  speed-up vs the MODEL + oracle renders", f"{result['speedup_vs_ravens_model_with_oracle']:.3g}x"),
         ]
     for name, value in rows:
         table.add_row(name, value)

@@ -21,8 +21,9 @@ camera's view.
 
 Frames and tool
 ---------------
-IK (``kinematics.ArmKinematics``, on a private copy of the arm) targets the hand link (``panda_hand``) whose +z axis is the tool axis. The
-tool tip sits ``tool_length`` m along it (set by the effector). "Top-down with
+IK (``kinematics.ArmKinematics``: damped least squares within the joint limits, on a
+private copy of the arm and a numpy model of its chain) targets the hand link
+(``panda_hand``) whose +z axis is the tool axis. The tool tip sits ``tool_length`` m along it (set by the effector). "Top-down with
 yaw theta" means hand orientation Rz(theta) * Rx(pi): tool axis = world -z and
 the hand's x axis at world yaw theta. In the canonical top-down posture the
 wrist joint is ``j7 = j1 + pi/4 - theta``, with j1 the base's heading to the
@@ -56,7 +57,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 import pybullet
 
 from etn.sim.kinematics import ArmKinematics

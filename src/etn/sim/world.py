@@ -30,6 +30,8 @@ REST_SPEED = 0.005
 class World:
     """A physics world with a ground plane at z = 0 and (optionally) a robot.
 
+    ``REBUILD_EVERY``: resets that keep the robot between two full rebuilds (see :meth:`reset`).
+
     Args:
         hz: simulation rate; one :meth:`step` advances 1/hz seconds.
         effector: ``"suction"`` for a Panda with a suction cup, or ``None``
@@ -45,6 +47,8 @@ class World:
         steps: number of simulation steps taken since the last :meth:`reset`.
     """
 
+    REBUILD_EVERY = 100
+
     def __init__(self, hz: int = 480, effector: str | None = "suction"):
         if effector not in ("suction", None):
             raise ValueError(f"unknown effector {effector!r}")
@@ -59,6 +63,8 @@ class World:
         self._kinds: dict[int, str] = {}
         self.camera_hidden_ids: list[int] = []
         self._kinematics = None  # the robot's IK client, kept across resets
+        self._soft_resets = 0
+        self.rebuilds = -1  # full rebuilds after the first build
         self.reset()
 
     # ------------------------------------------------------------------ scene
@@ -71,11 +77,17 @@ class World:
         PyBullet hands the same ids out again in the same order). The robot is then
         teleported to its stored home posture with zero velocity, so every episode
         starts from the same state (tests/sim/test_world.py checks that an episode
-        is bit-for-bit the same in a fresh world and in a reused one).
+        is bit-for-bit the same in a fresh world and in a reused one). PyBullet keeps
+        the shapes of removed bodies, so every ``REBUILD_EVERY`` resets the world is
+        rebuilt from scratch anyway, which bounds the memory (it cannot change an
+        episode, as a fresh world plays it identically).
         """
-        if self.robot is not None and self.effector is not None:
+        if self.robot is not None and self.effector is not None and self._soft_resets < self.REBUILD_EVERY:
+            self._soft_resets += 1
             self._clear_scene()
             return
+        self._soft_resets = 0
+        self.rebuilds += 1
         p = self.p
         p.resetSimulation()
         p.setGravity(0.0, 0.0, -9.8)

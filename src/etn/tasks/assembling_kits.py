@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from etn.sim import kit_shapes, shapes
 from etn.sim.objects import Box, make_body
 from etn.tasks.base import Goal, Task, compose
