@@ -86,6 +86,23 @@ def save_checkpoint(
     return path
 
 
+def read_metadata(path: str | Path) -> dict:
+    """The header metadata of a checkpoint (no tensors are read)."""
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint not found: {path}")
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            meta = f.metadata() or {}
+    except (SafetensorError, OSError, ValueError) as err:
+        raise CheckpointError(f"{path} is not a readable checkpoint: {err}") from err
+    if meta.get("format") != "etn-checkpoint-1":
+        raise CheckpointError(f"{path} is not an etn checkpoint (format={meta.get('format')!r})")
+    return meta
+
+
 def read_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], dict]:
     """(tensors, metadata) of a checkpoint, or CheckpointError naming the file."""
     path = Path(path)

@@ -7,6 +7,7 @@ checkpoint file) without importing the simulator, so a real robot can call
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,7 @@ import torch
 
 from etn import geometry
 from etn.agents.registry import build_agent
-from etn.checkpoint import CheckpointError, list_checkpoints, load_checkpoint, read_checkpoint
+from etn.checkpoint import CheckpointError, list_checkpoints, load_checkpoint, read_metadata
 from etn.config import TrainConfig, resolve_device
 from etn.models.preprocess import preprocess
 
@@ -102,10 +103,7 @@ def resolve_checkpoint(path: str | Path, which: str = "last") -> Path:
 def load_agent(path: str | Path, which: str = "last", device: str = "auto"):
     """(agent, coder, config, step) from a run folder or checkpoint file."""
     ckpt = resolve_checkpoint(path, which)
-    _, meta = read_checkpoint(ckpt)
-    import json
-
-    config = TrainConfig.from_dict(json.loads(meta["config"]))
+    config = TrainConfig.from_dict(json.loads(read_metadata(ckpt)["config"]))
     agent, coder = build_agent(config)
     meta = load_checkpoint(ckpt, agent)
     return agent.to(resolve_device(device)), coder, config, meta["step"]

@@ -21,13 +21,8 @@ TINY = (4, 8, 8)
 
 
 @pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    # Tiny tensors gain nothing from intra-op threads, and on a loaded machine OpenMP's
-    # spin-waiting made these tests ~10x slower with 2 threads than with 1.
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
+def _one_thread(one_thread):
     yield
-    torch.set_num_threads(n)
 
 
 def rot90(x, k=1):

@@ -9,13 +9,8 @@ from etn.nn.resnet import WIDTHS, HourglassResNet, ResidualBlock, count_paramete
 
 
 @pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    # Tiny tensors gain nothing from intra-op threads, and on a loaded machine OpenMP's
-    # spin-waiting made these tests ~10x slower with 2 threads than with 1.
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
+def _one_thread(one_thread):
     yield
-    torch.set_num_threads(n)
 
 
 @pytest.mark.parametrize("hw", [(32, 48), (33, 17), (5, 7), (1, 1)])
