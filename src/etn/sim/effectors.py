@@ -1,7 +1,8 @@
 """End effectors mounted on the Panda's hand.
 
-Only :class:`Suction` exists now; a parallel gripper or a spatula would subclass
-:class:`Effector` and set ``tool_length`` on the robot the same way.
+:class:`Suction` lives here; other effectors subclass :class:`Effector`, set
+``tool_length`` on the robot the same way, and are registered by name in
+``etn.sim.world.EFFECTORS``.
 
 Frames: the hand link's +z axis is the tool axis (pointing down in top-down
 poses); the tool tip lies ``tool_length`` m along it from the hand origin.
@@ -50,6 +51,14 @@ class Effector:
 
     def snap(self) -> None:
         """Re-seat the tool bodies on the hand after the arm was teleported."""
+
+    def bodies(self) -> list[int]:
+        """Body ids of the tool (kept across world resets, hidden from the camera)."""
+        return []
+
+    def constraints(self) -> list[int]:
+        """Constraint ids that hold the tool together or on the hand (kept across resets)."""
+        return []
 
 
 class Suction(Effector):
@@ -101,6 +110,12 @@ class Suction(Effector):
         self.held_id: int | None = None
         self._grip: int | None = None
         self.snap()
+
+    def bodies(self) -> list[int]:
+        return [self.cup]
+
+    def constraints(self) -> list[int]:
+        return [self.mount]
 
     def snap(self) -> None:
         """Teleport the cup to its mounted pose on the hand (after the arm was teleported)."""

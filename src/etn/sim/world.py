@@ -14,6 +14,8 @@ time, so results do not depend on machine speed.
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 import pybullet
 import pybullet_data
@@ -25,6 +27,13 @@ KINDS = ("rigid", "fixed", "deformable")
 TABLE_RGBA = (0.2, 0.2, 0.2, 1.0)
 #: A body counts as at rest below this linear speed (m/s), as in Ravens.
 REST_SPEED = 0.005
+
+
+#: Effector name (a task's ``effector``) -> "module:Class" of its
+#: :class:`etn.sim.effectors.Effector`, imported when a world is built.
+EFFECTORS: dict[str, str] = {
+    "suction": "etn.sim.effectors:Suction",
+}
 
 
 class World:
@@ -50,8 +59,8 @@ class World:
     REBUILD_EVERY = 100
 
     def __init__(self, hz: int = 480, effector: str | None = "suction"):
-        if effector not in ("suction", None):
-            raise ValueError(f"unknown effector {effector!r}")
+        if effector is not None and effector not in EFFECTORS:
+            raise ValueError(f"unknown effector {effector!r}; valid: {', '.join(EFFECTORS)} or None")
         self.hz = int(hz)
         self.effector_name = effector
         self.p = BulletClient(connection_mode=pybullet.DIRECT)
@@ -100,12 +109,13 @@ class World:
         self.effector = None
         if self.effector_name is not None:
             # Imported here because robot/effector modules take a World as argument.
-            from etn.sim.effectors import Suction
             from etn.sim.robot import Panda
 
             self.robot = Panda(self, kinematics=self._kinematics)
             self._kinematics = self.robot.kin
-            self.effector = Suction(self, self.robot)  # sets robot.tool_length
+            module, _, cls = EFFECTORS[self.effector_name].partition(":")
+            effector_class = getattr(importlib.import_module(module), cls)
+            self.effector = effector_class(self, self.robot)  # sets robot.tool_length
             if not self.robot.go_home():
                 raise RuntimeError("the robot could not reach its home pose")
             self.effector.snap()
@@ -115,10 +125,10 @@ class World:
     def _infrastructure(self) -> list[int]:
         if self.robot is None:
             return []
-        return [self.robot.pedestal, self.robot.body, self.effector.cup]
+        return [self.robot.pedestal, self.robot.body, *self.effector.bodies()]
 
     def _infrastructure_constraints(self) -> list[int]:
-        return [] if self.effector is None else [self.effector.mount]
+        return [] if self.effector is None else list(self.effector.constraints())
 
     def _clear_scene(self) -> None:
         """Remove every body and constraint but the ground and the robot; robot home."""
@@ -133,7 +143,7 @@ class World:
             if b not in self._keep_bodies:
                 p.removeBody(b)
         self._kinds = {}
-        self.camera_hidden_ids = [self.robot.body, self.effector.cup]
+        self.camera_hidden_ids = [self.robot.body, *self.effector.bodies()]
         self.steps = 0
         body = self.robot.body
         for joint in range(7, p.getNumJoints(body)):  # the (unused) fingers drift a little
