@@ -66,15 +66,23 @@ def demos(
 
 @app.command()
 def show(
-    path: Path = typer.Argument(..., help="dataset folder"),
+    path: Path = typer.Argument(..., help="dataset folder (or one episode file)"),
     episode: int = typer.Option(0, help="episode index in the folder"),
     out: Path = typer.Option(Path("episode.png"), help="PNG to write"),
+    policy: Path = typer.Option(None, help="a run folder: draw its pick and place heatmaps instead"),
+    step: int = typer.Option(0, min=0, help="with --policy: which observation of the episode"),
+    checkpoint: str = typer.Option("last", help="with --policy: last, best or a step number"),
 ) -> None:
-    """Draw an episode's observations with the pick and place poses on them."""
-    from etn.data.show import show_episode
-
+    """Draw an episode's observations with its actions, or (--policy) what a policy attends to."""
     try:
-        result = show_episode(path, episode, out)
+        if policy is None:
+            from etn.data.show import show_episode
+
+            result = show_episode(path, episode, out)
+        else:
+            from etn.heatmaps import show_policy
+
+            result = show_policy(policy, path, episode, step, out, checkpoint=checkpoint)
     except (ValueError, IndexError, FileNotFoundError) as err:
         _fail(str(err))
     _emit(command="show", out=str(out), **(result or {}))

@@ -72,3 +72,31 @@ def test_missing_run_is_a_clear_error(tmp_path):
 
     with pytest.raises(ValueError, match="no run folder or checkpoint"):
         etn.load_policy(tmp_path / "nope")
+
+
+def test_log_probs_are_a_normalised_distribution_over_pixels():
+    import torch
+
+    from etn.heatmaps import _log_probs
+
+    logits = torch.randn(2, 5, 7)
+    maps = _log_probs(logits)
+    assert maps.shape == (5, 7)
+    joint = torch.softmax(logits.reshape(-1), 0).reshape(2, 5, 7)
+    np.testing.assert_allclose(10.0 ** maps, joint.max(0).values.numpy(), rtol=1e-5)
+
+
+def test_show_policy_draws_heatmaps_and_reports_the_demo_pick_probability(run_dir, bi_demos, tmp_path):
+    from typer.testing import CliRunner
+
+    from etn.cli import app
+
+    out = tmp_path / "heat.png"
+    result = CliRunner().invoke(app, ["show", str(bi_demos), "--policy", str(run_dir), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert out.stat().st_size > 10_000
+    fields = dict(kv.split("=", 1) for kv in result.output.strip().splitlines()[-1].split())
+    assert 0.0 < float(fields["p_demo_pick"]) <= 1.0
+    bad = CliRunner().invoke(app, ["show", str(bi_demos), "--policy", str(run_dir), "--step", "9",
+                                   "--out", str(tmp_path / "x.png")])
+    assert bad.exit_code != 0 and "out of range" in bad.output

@@ -20,7 +20,7 @@ import numpy as np
 from etn.data.episodes import Episode, EpisodeDir, load_episode
 from etn.geometry import world_to_pixel
 
-__all__ = ["show_episode", "render_episode"]
+__all__ = ["show_episode", "render_episode", "draw_action", "world_ticks", "save_figure"]
 
 PICK_COLOR = "#ffd400"
 PLACE_COLOR = "#00e5ff"
@@ -34,12 +34,12 @@ def _outline(width=2.5):
     return [patheffects.withStroke(linewidth=width, foreground="black")]
 
 
-def _draw_action(ax, ep: Episode, t: int) -> None:
+def draw_action(ax, pick, place, bounds, ps: float) -> None:
+    """Draw a pick (circle + yaw tick) and a place (arrow along its yaw) on heightmap axes."""
     from matplotlib.patches import Circle, FancyArrowPatch
 
-    bounds, ps = ep.bounds, ep.pixel_size
-    px, py, pth = ep.pick[t]
-    qx, qy, qth = ep.place[t]
+    px, py, pth = pick
+    qx, qy, qth = place
     pu, pv = world_to_pixel((px, py), bounds, ps)
     qu, qv = world_to_pixel((qx, qy), bounds, ps)
     # page coordinates: x = column v, y = row u; world (cos, sin) -> (dv, du)
@@ -56,9 +56,9 @@ def _draw_action(ax, ep: Episode, t: int) -> None:
     ax.plot([qv], [qu], marker="s", ms=4.5, mfc=PLACE_COLOR, mec="black", mew=0.8)
 
 
-def _world_ticks(ax, ep: Episode, show_y: bool) -> None:
-    (x0, x1), (y0, y1) = ep.bounds[0], ep.bounds[1]
-    ps = ep.pixel_size
+def world_ticks(ax, bounds, ps: float, show_y: bool) -> None:
+    """Label heightmap axes in world metres (columns: x, rows: y)."""
+    (x0, x1), (y0, y1) = bounds[0], bounds[1]
     xs = np.arange(math.ceil(x0 * 10) / 10, x1 + 1e-9, 0.1)
     ys = np.arange(math.ceil(y0 * 5) / 5, y1 + 1e-9, 0.2)
     ax.set_xticks([(x - x0) / ps - 0.5 for x in xs], [f"{x:.1f}" for x in xs], fontsize=6)
@@ -110,14 +110,14 @@ def render_episode(ep: Episode, index: int | None = None, max_obs: int | None = 
             ax.set_ylim(h - 0.5, -0.5)
             for spine in ax.spines.values():
                 spine.set_linewidth(0.5)
-        _world_ticks(ax_c, ep, show_y=(c == 0))
+        world_ticks(ax_c, ep.bounds, ep.pixel_size, show_y=(c == 0))
         ax_d.set_xticks([])
         ax_d.set_yticks([])
         ax_c.set_title("colour", fontsize=7, pad=2, color="0.35")
         ax_d.set_title("height", fontsize=7, pad=2, color="0.35")
         if t < ep.n_steps:
-            _draw_action(ax_c, ep, t)
-            _draw_action(ax_d, ep, t)
+            for ax in (ax_c, ax_d):
+                draw_action(ax, ep.pick[t], ep.place[t], ep.bounds, ep.pixel_size)
             head = f"step {t + 1}/{ep.n_steps}   reward {ep.rewards[t]:+.2f}"
             px, py, pth = ep.pick[t]
             qx, qy, qth = ep.place[t]
@@ -160,23 +160,29 @@ def show_episode(path: os.PathLike | str, index: int = 0, out_png: os.PathLike |
     Raises ``IndexError`` for an index out of range, ``FileNotFoundError`` for a missing folder,
     :class:`etn.data.episodes.DatasetError` (a ``ValueError``) for a broken dataset.
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
     path = Path(path)
-    if path.is_file():
-        ep = load_episode(path)
-    else:
-        ep = EpisodeDir(path)[index]
+    ep = load_episode_at(path, index)
     fig = render_episode(ep, index=index if not path.is_file() else None, max_obs=max_obs)
-    canvas = FigureCanvasAgg(fig)
-    out_png = Path(out_png)
-    folder = path.parent if path.is_file() else path
-    if out_png.resolve().parent == folder.resolve():
-        raise ValueError(f"{out_png}: write the picture outside the dataset folder {folder} "
-                         f"(a dataset folder holds only episode files)")
-    if out_png.parent and not out_png.parent.exists():
-        out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, format="png")
-    width, height = canvas.get_width_height()
+    width, height = save_figure(fig, out_png, path.parent if path.is_file() else path)
     return {"task": ep.task, "index": int(index), "seed": ep.seed, "steps": ep.n_steps,
             "total_reward": ep.total_reward, "width": int(width), "height": int(height)}
+
+
+def load_episode_at(path: os.PathLike | str, index: int = 0) -> Episode:
+    """Episode ``index`` of dataset folder ``path``, or the episode file ``path``."""
+    path = Path(path)
+    return load_episode(path) if path.is_file() else EpisodeDir(path)[index]
+
+
+def save_figure(fig, out_png: os.PathLike | str, dataset: Path) -> tuple[int, int]:
+    """Write ``fig`` as PNG (never into the ``dataset`` folder); returns (width, height) in pixels."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    out_png = Path(out_png)
+    if out_png.resolve().parent == Path(dataset).resolve():
+        raise ValueError(f"{out_png}: write the picture outside the dataset folder {dataset} "
+                         f"(a dataset folder holds only episode files)")
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, format="png")
+    return canvas.get_width_height()
