@@ -13,11 +13,17 @@ This is a benchmark, not a test: on the CPU a cell takes minutes to hours.
 
 from __future__ import annotations
 
+import json
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from etn.config import TrainConfig
+from etn.io import atomic_write_text
+
+#: A finished cell's result, kept in its run folder so that re-running the benchmark
+#: (e.g. to print one table of cells run separately) trains and evaluates nothing again.
+CELL_FILE = "bench-learn-cell.json"
 
 
 @dataclass
@@ -31,6 +37,17 @@ class LearnCell:
     best_step: int
     val_reward: float
     seconds: float
+
+
+def _cached_cell(out: Path, test_episodes: int) -> LearnCell | None:
+    """The stored result of a finished cell in run folder ``out``, if it used as many test episodes."""
+    try:
+        stored = json.loads((out / CELL_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+    if stored.pop("test_episodes", None) != test_episodes:
+        return None
+    return LearnCell(**{f.name: stored[f.name] for f in fields(LearnCell)})
 
 
 def ensure_demos(task: str, n: int, root: Path, workers: int = 1) -> Path:
@@ -73,14 +90,18 @@ def run(
                     batch_size=batch_size, seed=seed, device=device, eval_every=eval_every,
                     eval_episodes=eval_episodes,
                 )
-                t0 = time.perf_counter()
-                train(config)
-                seconds = time.perf_counter() - t0
-                step = best_step(out)
-                val = dict(eval_curve(out))[step]
-                net, coder, _, step = load_agent(out, str(step), device)
-                test = evaluate_agent(net, coder, task, test_episodes, next(net.parameters()).device.type)
-                cells.append(LearnCell(task, agent, n, steps, test["mean_reward"], test["solved"], step, val, seconds))
+                cell = _cached_cell(out, test_episodes)
+                if cell is None:
+                    t0 = time.perf_counter()
+                    train(config)
+                    seconds = time.perf_counter() - t0
+                    step = best_step(out)
+                    val = dict(eval_curve(out))[step]
+                    net, coder, _, step = load_agent(out, str(step), device)
+                    test = evaluate_agent(net, coder, task, test_episodes, next(net.parameters()).device.type)
+                    cell = LearnCell(task, agent, n, steps, test["mean_reward"], test["solved"], step, val, seconds)
+                    atomic_write_text(out / CELL_FILE, json.dumps({**asdict(cell), "test_episodes": test_episodes}))
+                cells.append(cell)
                 print_table(cells)
     return cells
 
