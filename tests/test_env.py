@@ -175,8 +175,12 @@ def test_registered_ids_and_check_env():
         e.close()
 
 
+#: Long oracle episodes tested elsewhere (tests/tasks/test_gripper_tasks.py).
+TESTED_ELSEWHERE = ("palletizing-boxes-gripper",)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", task_names())
+@pytest.mark.parametrize("name", [n for n in task_names() if n not in TESTED_ELSEWHERE])
 def test_oracle_solves_test_seeds(name):
     e = make_env(name)
     try:

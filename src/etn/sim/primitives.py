@@ -139,9 +139,16 @@ def _approach(world, xy, yaw: float) -> tuple[bool, str]:
     return ok, reason
 
 
-def _carry(world, pick_xy, pick_yaw: float, place_xy, place_yaw: float) -> tuple[bool, str]:
+def _carry(world, pick_xy, pick_yaw: float, place_xy, place_yaw: float, floor: float | None = None,
+           min_reach: float = 0.0, motion: dict | None = None) -> tuple[bool, str]:
     """Lift the held object, carry it to the place column turning it on the way, and lower
     it until it touches something; ok with reason "stopped" on contact.
+
+    A gripper (``etn.sim.grasp``) passes ``floor``, the lowest tool-tip height at the place
+    (its fingers must stay above what lies under them; reaching it without contact is ok,
+    reason "arrived", and the object is dropped from there), ``min_reach`` (m), the
+    reach of its fingers around the tool axis, and ``motion``, limits for ``move_path``
+    (e.g. ``{"accel": 6.0}``).
 
     The object turns wherever its whole sweep (a disc of its reach around the tool axis)
     is clear: during the transfer, and during the part of the lift and of the descent
@@ -156,13 +163,15 @@ def _carry(world, pick_xy, pick_yaw: float, place_xy, place_yaw: float) -> tuple
     hang = max(0.0, float(tip[2] - lo[2]))  # how far the object hangs below the tip
     # The object's footprint relative to the tool axis, and where it lands at the place.
     foot = _footprint(world, held) - np.asarray(tip[:2])
-    reach = float(np.linalg.norm(foot, axis=1).max()) + REACH_MARGIN
+    reach = max(float(np.linalg.norm(foot, axis=1).max()) + REACH_MARGIN, min_reach)
     psi = robot.plan_yaws(start, start_yaw, q_start, [(place_xy[0], place_xy[1], start[2])], [place_yaw])
     turn = psi[-1] - psi[0]
     c, s = math.cos(turn), math.sin(turn)
     landing = foot @ np.array([[c, s], [-s, c]]) + np.asarray(place_xy)
     surface = _surfaces(world, landing, top=TRAVEL_Z).max()
-    low = surface + hang + APPROACH
+    low, bottom = surface + hang + APPROACH, hang - OVERSHOOT
+    if floor is not None:
+        low, bottom = max(low, floor + APPROACH), max(bottom, floor)
     travel = _travel_height(world, pick_xy, place_xy, reach, hang=hang, lowest=low)
     # Heights above which the object may turn in each column.
     margin = hang + CLEARANCE + BLEND
@@ -188,15 +197,15 @@ def _carry(world, pick_xy, pick_yaw: float, place_xy, place_yaw: float) -> tuple
     add(place_xy, travel, yaw_at(place_xy, share[1]))  # transfer, turning
     add(place_xy, turn_place, place_yaw)  # descend, finishing the turn
     add(place_xy, low, place_yaw)  # descend clear of the neighbours
-    add(place_xy, hang - OVERSHOOT, place_yaw, CONTACT_SPEED)  # contact search
+    add(place_xy, bottom, place_yaw, CONTACT_SPEED)  # contact search
     # Contact is only looked for once the object is off its support: from the first
     # waypoint up the pick column on (repeated waypoints are dropped by the path).
     lifted = 1 if turn_pick > start[2] + 1e-6 else 2
     ok, reason = robot.move_path(points, yaws, blend=BLEND, segment_speeds=speeds,
                                  max_steps=2 * MOVE_BUDGET, until=cup.detect_contact,
-                                 until_after=lifted)
-    if ok and reason != "stopped":
-        return False, f"no contact down to tool height {hang - OVERSHOOT:.3f} m"
+                                 until_after=lifted, **(motion or {}))
+    if ok and reason != "stopped" and (floor is None or bottom > floor):
+        return False, f"no contact down to tool height {bottom:.3f} m"
     return ok, reason
 
 
@@ -328,9 +337,9 @@ def _footprint(world, body: int) -> np.ndarray:
 
 
 def _ignored(world) -> set:
-    """Bodies that do not count as obstacles: the robot, its cup and what it holds."""
-    cup = world.effector
-    return {world.robot.body, cup.cup, cup.held_id, world.robot.pedestal}
+    """Bodies that do not count as obstacles: the robot, its tool bodies and what it holds."""
+    tool = world.effector
+    return {world.robot.body, *tool.bodies(), getattr(tool, "held_id", None), world.robot.pedestal}
 
 
 def _surfaces(world, xy, top: float) -> np.ndarray:

@@ -33,6 +33,7 @@ REST_SPEED = 0.005
 #: :class:`etn.sim.effectors.Effector`, imported when a world is built.
 EFFECTORS: dict[str, str] = {
     "suction": "etn.sim.effectors:Suction",
+    "gripper": "etn.sim.gripper:ParallelGripper",
 }
 
 

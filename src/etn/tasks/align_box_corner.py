@@ -15,10 +15,12 @@ from etn.tasks.base import Goal, Task, compose
 class AlignBoxCorner(Task):
     name = "align-box-corner"
     max_steps = 3
+    #: The box's (x, y, z) size is drawn uniformly between these (m).
+    SIZE_LOW, SIZE_HIGH = (0.05, 0.05, 0.01), (0.15, 0.15, 0.06)
 
     def reset(self, world, rng):
         super().reset(world, rng)
-        size = rng.uniform([0.05, 0.05, 0.01], [0.15, 0.15, 0.06])
+        size = rng.uniform(self.SIZE_LOW, self.SIZE_HIGH)
         sx, sy = size[0], size[1]
         corner = self.scene_pose(rng, (sx + 0.02, sy + 0.02), "corner")  # box + marker
         shapes.corner_marker(world, corner[:2], size, corner[2])

@@ -15,6 +15,11 @@ TASKS: dict[str, str] = {
     "packing-boxes": "etn.tasks.packing_boxes:PackingBoxes",
     "palletizing-boxes": "etn.tasks.palletizing_boxes:PalletizingBoxes",
     "manipulating-rope": "etn.tasks.manipulating_rope:ManipulatingRope",
+    "block-insertion-gripper": "etn.tasks.gripper_variants:BlockInsertionGripper",
+    "place-red-in-green-gripper": "etn.tasks.gripper_variants:PlaceRedInGreenGripper",
+    "align-box-corner-gripper": "etn.tasks.gripper_variants:AlignBoxCornerGripper",
+    "stack-block-pyramid-gripper": "etn.tasks.gripper_variants:StackBlockPyramidGripper",
+    "palletizing-boxes-gripper": "etn.tasks.gripper_variants:PalletizingBoxesGripper",
 }
 
 
