@@ -150,9 +150,12 @@ def test_zone_metric(world):
     assert task.goal_score(world, task.goals[0]) == pytest.approx(0.5)
 
 
-# Not palletizing-boxes (its boxes spawn between actions) nor manipulating-rope (a bead
-# cannot be teleported alone): tests/tasks/test_tasks_more.py runs their oracles.
-@pytest.mark.parametrize("name", [n for n in task_names() if n not in ("palletizing-boxes", "manipulating-rope")])
+# Not palletizing-boxes (its boxes spawn between actions), manipulating-rope (a bead
+# cannot be teleported alone), sweeping-piles (it pushes) nor the gripper variants (their
+# oracles plan grasps with the robot, which this scene-only world lacks):
+# tests/tasks/test_tasks_more.py, test_sweeping_piles.py and test_gripper_tasks.py run them.
+@pytest.mark.parametrize("name", [n for n in task_names() if not n.endswith("-gripper")
+                                  and n not in ("palletizing-boxes", "manipulating-rope", "sweeping-piles")])
 def test_oracle_with_ideal_motion_solves_every_scene(world, name):
     """The oracle's place pose lands the object on target (a perfect primitive)."""
     task = make_task(name)

@@ -16,7 +16,8 @@ ALL = task_names()
 #: Scenes that are at rest, apart and on the table as built. Not: towers-of-hanoi (the disks
 #: rest on each other), palletizing-boxes (the boxes wait out of sight) and manipulating-rope
 #: (the rope collapses from a column); tests/tasks/test_tasks_more.py checks those.
-STATIC = [n for n in ALL if n not in ("towers-of-hanoi", "palletizing-boxes", "manipulating-rope")]
+STATIC = [n for n in ALL
+          if n.removesuffix("-gripper") not in ("towers-of-hanoi", "palletizing-boxes", "manipulating-rope")]
 
 
 @pytest.fixture(scope="module")
@@ -27,17 +28,20 @@ def world():
 
 
 def test_registry_names_and_limits():
-    assert ALL == ["block-insertion", "place-red-in-green", "align-box-corner", "stack-block-pyramid",
-                   "towers-of-hanoi", "assembling-kits", "packing-boxes", "palletizing-boxes", "manipulating-rope"]
-    limits = {name: make_task(name).max_steps for name in ALL}
+    ravens = [n for n in ALL if not n.endswith("-gripper")]  # the variants: tests/tasks/test_gripper_tasks.py
+    assert ravens == ["block-insertion", "place-red-in-green", "align-box-corner", "stack-block-pyramid",
+                      "towers-of-hanoi", "assembling-kits", "packing-boxes", "palletizing-boxes", "manipulating-rope",
+                      "sweeping-piles"]
+    limits = {name: make_task(name).max_steps for name in ravens}
     assert limits == {"block-insertion": 3, "place-red-in-green": 10, "align-box-corner": 3,
                       "stack-block-pyramid": 12, "towers-of-hanoi": 14, "assembling-kits": 10, "packing-boxes": 20,
-                      "palletizing-boxes": 30, "manipulating-rope": 20}
-    for name in ALL:
+                      "palletizing-boxes": 30, "manipulating-rope": 20, "sweeping-piles": 20}
+    special = {"manipulating-rope": ("suction", "etn.sim.drag:pick_drag"),
+               "sweeping-piles": ("spatula", "etn.sim.push:push")}
+    for name in ravens:
         task = make_task(name)
         assert isinstance(task, Task) and task.name == name and type(task) is task_class(name)
-        primitive = "etn.sim.drag:pick_drag" if name == "manipulating-rope" else "pick_place"
-        assert task.effector == "suction" and task.primitive == primitive
+        assert (task.effector, task.primitive) == special.get(name, ("suction", "pick_place"))
     assert set(TASKS) == set(ALL)
 
 

@@ -45,7 +45,9 @@ Ravens' ``environment.py`` / ``tasks/primitives.py``, a modelled episode is:
   ``movep`` per 1 mm until the object touches something (the first of those moves
   carries it over), release, ``movep`` to 0.32 m above the place; then step until
   every rigid body is slower than 5 mm/s. Ravens' 5 s wall-clock ``movej`` timeout
-  becomes a bound of 5 s of simulated time (2400 steps).
+  becomes a bound of 5 s of simulated time (2400 steps). Pushes (sweeping-piles) follow
+  Ravens' ``push`` instead (``RavensModel.push``): ``movep`` to 0.31 m above the start,
+  down, one ``movep`` at speed 0.003 per 1 cm of the push, up to 0.31 m, with our spatula.
 * ``ravens_model_episode_s`` = the measured time of all the episode's observations
   + the measured wall time of its emulated motion (IK, Python control loop and
   physics). The model leaves out costs Ravens also has, so it *understates* Ravens'
@@ -99,6 +101,8 @@ RAVENS_DELTA = 0.001
 RAVENS_MOVEJ_STEPS = 2400
 #: Bound on the number of 1 mm descent moves (1 m).
 RAVENS_MAX_DESCENT = 1000
+#: Push (sweeping-piles): height above the start and end (m), segment length (m), movej speed.
+RAVENS_PUSH_HEIGHT, RAVENS_PUSH_STEP, RAVENS_PUSH_SPEED = 0.31, 0.01, 0.003
 #: Default number of seeds that also get a modelled Ravens episode.
 RAVENS_EPISODES = 5
 
@@ -396,6 +400,33 @@ class RavensModel:
             timeout |= self.movep(self.tool_pose(prepick, pick_yaw))
         return bool(timeout)
 
+    def push(self, pick, place) -> bool:
+        """Ravens' ``primitives.push`` with the spatula; True on a timeout.
+
+        The blade's start, end and yaw are those of our push (``etn.sim.push``: the same
+        2 cm / 5 cm adjustments, the same blade height), so the modelled episode pushes
+        the cubes as ours does; the schedule is Ravens': ``movep`` to 0.31 m above the
+        start, ``movep`` down to it, one ``movep`` at speed 0.003 per 1 cm of the push
+        and one to its end, then ``movep`` to 0.31 m above the end."""
+        from etn.sim import push as our_push
+
+        pos0, pos1, u = our_push.push_line(pick[:2], place[:2])
+        if u is None:
+            return False
+        yaw = our_push._hand_yaw(self.robot, pos0, pos1, u)
+        z = our_push.PUSH_Z
+        timeout = self.movep(self.tool_pose((pos0[0], pos0[1], RAVENS_PUSH_HEIGHT), yaw))
+        timeout |= self.movep(self.tool_pose((pos0[0], pos0[1], z), yaw))
+        n_push = int(np.floor(np.linalg.norm(pos1 - pos0) / RAVENS_PUSH_STEP))
+        for k in range(n_push):
+            if timeout:
+                return True
+            target = pos0 + u * (k + 1) * RAVENS_PUSH_STEP
+            timeout |= self.movep(self.tool_pose((target[0], target[1], z), yaw), speed=RAVENS_PUSH_SPEED)
+        timeout |= self.movep(self.tool_pose((pos1[0], pos1[1], z), yaw), speed=RAVENS_PUSH_SPEED)
+        timeout |= self.movep(self.tool_pose((pos1[0], pos1[1], RAVENS_PUSH_HEIGHT), yaw))
+        return bool(timeout)
+
     def settle(self, max_steps: int = 10 * RAVENS_MOVEJ_STEPS) -> None:
         """Ravens' ``while not self.is_static: p.stepSimulation()`` (bounded here)."""
         before = self.world.steps
@@ -429,7 +460,7 @@ def ravens_model_episode(env, seed: int) -> dict:
             break
         pick, place = parse_action(action)
         t0 = time.perf_counter()
-        timeout = model.pick_place(pick, place)
+        timeout = (model.push if task.primitive == "etn.sim.push:push" else model.pick_place)(pick, place)
         if not timeout:
             model.settle()
         motion_s += time.perf_counter() - t0

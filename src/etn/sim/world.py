@@ -34,6 +34,7 @@ REST_SPEED = 0.005
 EFFECTORS: dict[str, str] = {
     "suction": "etn.sim.effectors:Suction",
     "gripper": "etn.sim.gripper:ParallelGripper",
+    "spatula": "etn.sim.spatula:Spatula",
 }
 
 

@@ -15,6 +15,8 @@ TASKS: dict[str, str] = {
     "packing-boxes": "etn.tasks.packing_boxes:PackingBoxes",
     "palletizing-boxes": "etn.tasks.palletizing_boxes:PalletizingBoxes",
     "manipulating-rope": "etn.tasks.manipulating_rope:ManipulatingRope",
+    "sweeping-piles": "etn.tasks.sweeping_piles:SweepingPiles",
+    # The paper's parallel-jaw gripper variants (Table 2).
     "block-insertion-gripper": "etn.tasks.gripper_variants:BlockInsertionGripper",
     "place-red-in-green-gripper": "etn.tasks.gripper_variants:PlaceRedInGreenGripper",
     "align-box-corner-gripper": "etn.tasks.gripper_variants:AlignBoxCornerGripper",

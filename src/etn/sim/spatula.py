@@ -1,0 +1,95 @@
+"""A spatula for pushing: a flat vertical blade fixed under the Panda's hand.
+
+The blade is its own body (a thin box with collision) held on the hand by a fixed
+constraint, as the suction cup is (``etn.sim.effectors.Suction``), and reaches well
+below the hand so that only the blade touches the scene. It has no activation:
+``activate`` grasps nothing and ``release`` does nothing.
+
+Frames: the blade's body frame is the hand's frame moved ``TOP_OFFSET + HEIGHT / 2``
+along the tool axis (hand +z, pointing down). The blade is thin along the hand's x
+axis and wide along its y axis, so a hand yaw ``theta`` makes the blade face world
+direction ``theta`` (and ``theta + pi``: the blade is symmetric). Its bottom edge is
+the tool tip, ``tool_length`` m from the hand origin.
+"""
+
+from __future__ import annotations
+
+import pybullet
+
+from etn.sim.effectors import CONTACT_DISTANCE, Effector
+from etn.sim.objects import Box, make_body
+from etn.sim.robot import HAND_LINK
+
+
+class Spatula(Effector):
+    """A push blade, ``WIDTH`` wide, ``THICKNESS`` thick and ``HEIGHT`` tall (m).
+
+    Attributes:
+        blade: body id of the blade.
+        mount: id of the constraint holding it on the hand.
+    """
+
+    WIDTH = 0.05
+    THICKNESS = 0.005
+    HEIGHT = 0.1
+    #: Blade top below the hand origin (inside the hand's housing, as the suction cup's).
+    TOP_OFFSET = 0.07
+    tool_length = TOP_OFFSET + HEIGHT
+    #: Force limit (N) of the blade-to-hand constraint (pushing 1 g cubes needs far less).
+    MAX_FORCE = 100.0
+    MASS = 0.05
+    #: Friction of the blade (low, so that cubes slide along it rather than roll over it).
+    FRICTION = 0.3
+    #: Constraint-solver iterations of a world with the spatula (PyBullet's default is 50).
+    #: The spatula pushes piles of many small cubes, whose contacts make up most of a
+    #: step's cost; 10 iterations keep heaps of 1 g cubes stable at a fifth of it.
+    SOLVER_ITERATIONS = 10
+
+    def __init__(self, world, robot):
+        super().__init__(world, robot)
+        p = self.p
+        self._cid = p._client
+        robot.tool_length = self.tool_length
+        p.setPhysicsEngineParameter(numSolverIterations=self.SOLVER_ITERATIONS)
+        half = (self.THICKNESS / 2, self.WIDTH / 2, self.HEIGHT / 2)
+        self.blade = make_body(world, [Box(half)], (0, 0, 1.0), mass=self.MASS,
+                               color=(0.75, 0.75, 0.8, 1.0), kind="fixed", friction=self.FRICTION)
+        world._kinds.pop(self.blade, None)  # part of the robot, not a scene object
+        world.camera_hidden_ids.append(self.blade)
+        for link in range(-1, p.getNumJoints(robot.body)):  # never collide with the arm
+            p.setCollisionFilterPair(self.blade, robot.body, -1, link, 0)
+        self._offset = [0.0, 0.0, self.TOP_OFFSET + 0.5 * self.HEIGHT]
+        # Constraint frames are relative to the link's centre of mass, not its URDF frame.
+        state = p.getLinkState(robot.body, HAND_LINK)
+        com_pos, com_orn = p.invertTransform(state[2], state[3])
+        mount_pos, mount_orn = p.multiplyTransforms(com_pos, com_orn, self._offset, [0, 0, 0, 1])
+        self.mount = p.createConstraint(
+            robot.body, HAND_LINK, self.blade, -1, p.JOINT_FIXED, [0, 0, 0],
+            parentFramePosition=mount_pos, childFramePosition=[0, 0, 0],
+            parentFrameOrientation=mount_orn)
+        p.changeConstraint(self.mount, maxForce=self.MAX_FORCE)
+        self.snap()
+
+    def bodies(self) -> list[int]:
+        return [self.blade]
+
+    def constraints(self) -> list[int]:
+        return [self.mount]
+
+    def snap(self) -> None:
+        """Teleport the blade to its mounted pose on the hand (after the arm was teleported)."""
+        p = self.p
+        state = p.getLinkState(self.robot.body, HAND_LINK, computeForwardKinematics=True)
+        pos, orn = p.multiplyTransforms(state[4], state[5], self._offset, [0, 0, 0, 1])
+        p.resetBasePositionAndOrientation(self.blade, pos, orn)
+        p.resetBaseVelocity(self.blade, [0, 0, 0], [0, 0, 0])
+
+    def contacts(self) -> list[int]:
+        """Ids of the bodies the blade touches (the robot excluded), one per contact point."""
+        robot = self.robot.body
+        return [c[2] for c in pybullet.getContactPoints(bodyA=self.blade, physicsClientId=self._cid)
+                if c[8] < CONTACT_DISTANCE and c[2] != robot]
+
+    def detect_contact(self) -> bool:
+        """True if the blade touches anything but the robot."""
+        return bool(self.contacts())
