@@ -164,3 +164,14 @@ def test_turns_go_through_the_wrist_the_planned_way(world):
         ok, reason = robot.move_tip((0.55, 0.2, 0.15), yaw)
         assert ok and reason == "arrived", reason
         assert abs(robot.joints()[6]) < robot.upper[6] - 0.05
+
+
+@pytest.mark.parametrize("length", [1e-7, 1e-5, 1e-4, 5e-4])
+def test_time_scale_of_a_path_shorter_than_one_sample_is_short(length):
+    # Both ends at rest in a single interval: it once took ~2 ds / 1e-9 s (96 M samples for 0.1 mm).
+    path = Path(np.array([[0.5, 0.0, 0.2, 0.0], [0.5 + length, 0.0, 0.2, 0.0]]))
+    s = time_scale(path, DT, SPEED, ACCEL, YAW_SPEED, 30.0)
+    assert len(s) <= 1 + 2 * np.sqrt(length / ACCEL) / DT + 1
+    assert s[-1] == pytest.approx(path.length) and np.all(np.diff(s) >= 0)
+    v = np.diff(np.concatenate([[0.0], s])) / DT
+    assert v.max() <= SPEED

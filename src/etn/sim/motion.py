@@ -175,8 +175,13 @@ def time_scale(path: Path, dt: float, speed: float, accel: float, yaw_speed: flo
         lim = math.sqrt(v[i + 1] * v[i + 1] + two_a_ds[i])
         if v[i] > lim:
             v[i] = lim
-    # Constant acceleration within each interval: dt = 2 ds / (v0 + v1).
-    t_int = 2.0 * ds / np.maximum(v[:-1] + v[1:], tiny)
+    # Constant acceleration within each interval: dt = 2 ds / (v0 + v1). An interval at
+    # rest at both ends (a path shorter than one sample spacing) is instead crossed by
+    # accelerating over its first half and braking over its second: dt = 2 sqrt(ds / a)
+    # (2 ds / (v0 + v1) would be unbounded there, and so would the number of samples).
+    v_sum = v[:-1] + v[1:]
+    at_rest = v_sum <= tiny
+    t_int = np.where(at_rest, 2.0 * np.sqrt(ds / np.maximum(a_int, tiny)), 2.0 * ds / np.maximum(v_sum, tiny))
     t = np.concatenate([[0.0], np.cumsum(t_int)])
     n = max(1, int(math.ceil(t[-1] / dt - 1e-9)))
     ts = np.minimum(np.arange(1, n + 1) * dt, t[-1])
@@ -184,6 +189,10 @@ def time_scale(path: Path, dt: float, speed: float, accel: float, yaw_speed: flo
     tau = ts - t[i]
     acc = (v[i + 1] - v[i]) / np.maximum(t_int[i], tiny)
     s = path.s[i] + v[i] * tau + 0.5 * acc * tau * tau
+    if at_rest.any():
+        f = np.clip(tau / np.maximum(t_int[i], tiny), 0.0, 1.0)
+        ramp = np.where(f < 0.5, 2.0 * f * f, 1.0 - 2.0 * (1.0 - f) ** 2)
+        s = np.where(at_rest[i], path.s[i] + ds[i] * ramp, s)
     s = np.minimum(np.maximum.accumulate(np.minimum(s, path.s[i + 1])), path.length)
     s[-1] = path.length
     return s
