@@ -61,7 +61,50 @@ class Effector:
         return []
 
 
-class Suction(Effector):
+class MountedTool(Effector):
+    """An effector made of one rigid body fixed to the hand by a compliant constraint
+    (Ravens' way: the tool gives a little when pressed instead of pushing objects through
+    the table). Subclasses build the body and call :meth:`mount_tool`."""
+
+    def mount_tool(self, body: int, centre_below_hand: float, max_force: float) -> None:
+        """Fix ``body`` on the tool axis with its centre ``centre_below_hand`` m below the
+        hand origin, by a fixed constraint of force limit ``max_force`` (N); the body is
+        part of the robot (not a scene object, hidden from the camera, no arm collisions)."""
+        p, robot, world = self.p, self.robot, self.world
+        self.tool_body = body
+        world._kinds.pop(body, None)
+        world.camera_hidden_ids.append(body)
+        # The tool overlaps the hand's housing: never collide with the arm.
+        for link in range(-1, p.getNumJoints(robot.body)):
+            p.setCollisionFilterPair(body, robot.body, -1, link, 0)
+        self._offset = [0.0, 0.0, centre_below_hand]
+        # Constraint frames are relative to the link's centre of mass, not its URDF frame.
+        state = p.getLinkState(robot.body, HAND_LINK)
+        com_pos, com_orn = p.invertTransform(state[2], state[3])
+        mount_pos, mount_orn = p.multiplyTransforms(com_pos, com_orn, self._offset, [0, 0, 0, 1])
+        self.mount = p.createConstraint(
+            robot.body, HAND_LINK, body, -1, p.JOINT_FIXED, [0, 0, 0],
+            parentFramePosition=mount_pos, childFramePosition=[0, 0, 0],
+            parentFrameOrientation=mount_orn)
+        p.changeConstraint(self.mount, maxForce=max_force)
+        self.snap()
+
+    def bodies(self) -> list[int]:
+        return [self.tool_body]
+
+    def constraints(self) -> list[int]:
+        return [self.mount]
+
+    def snap(self) -> None:
+        """Teleport the tool to its mounted pose on the hand (after the arm was teleported)."""
+        p = self.p
+        state = p.getLinkState(self.robot.body, HAND_LINK, computeForwardKinematics=True)
+        pos, orn = p.multiplyTransforms(state[4], state[5], self._offset, [0, 0, 0, 1])
+        p.resetBasePositionAndOrientation(self.tool_body, pos, orn)
+        p.resetBaseVelocity(self.tool_body, [0, 0, 0], [0, 0, 0])
+
+
+class Suction(MountedTool):
     """A suction cup: a cylinder (with collision) fixed to the Panda hand by a compliant constraint.
 
     As in Ravens, the cup is its own body held by a fixed constraint of limited
@@ -91,39 +134,10 @@ class Suction(Effector):
         robot.tool_length = self.tool_length
         self.cup = make_body(world, [Cylinder(self.RADIUS, self.LENGTH)], (0, 0, 1.0), mass=0.05,
                              color=(0.9, 0.9, 0.9, 1.0), kind="fixed")
-        world._kinds.pop(self.cup, None)  # part of the robot, not a scene object
-        world.camera_hidden_ids.append(self.cup)
-        # The cup overlaps the hand's housing: never collide with the arm.
-        for link in range(-1, p.getNumJoints(robot.body)):
-            p.setCollisionFilterPair(self.cup, robot.body, -1, link, 0)
         # Cup centre on the tool axis, half its length above the tip.
-        self._offset = [0.0, 0.0, self.TOP_OFFSET + 0.5 * self.LENGTH]
-        # Constraint frames are relative to the link's centre of mass, not its URDF frame.
-        state = p.getLinkState(robot.body, HAND_LINK)
-        com_pos, com_orn = p.invertTransform(state[2], state[3])
-        mount_pos, mount_orn = p.multiplyTransforms(com_pos, com_orn, self._offset, [0, 0, 0, 1])
-        self.mount = p.createConstraint(
-            robot.body, HAND_LINK, self.cup, -1, p.JOINT_FIXED, [0, 0, 0],
-            parentFramePosition=mount_pos, childFramePosition=[0, 0, 0],
-            parentFrameOrientation=mount_orn)
-        p.changeConstraint(self.mount, maxForce=self.MAX_FORCE)
+        self.mount_tool(self.cup, self.TOP_OFFSET + 0.5 * self.LENGTH, self.MAX_FORCE)
         self.held_id: int | None = None
         self._grip: int | None = None
-        self.snap()
-
-    def bodies(self) -> list[int]:
-        return [self.cup]
-
-    def constraints(self) -> list[int]:
-        return [self.mount]
-
-    def snap(self) -> None:
-        """Teleport the cup to its mounted pose on the hand (after the arm was teleported)."""
-        p = self.p
-        state = p.getLinkState(self.robot.body, HAND_LINK, computeForwardKinematics=True)
-        pos, orn = p.multiplyTransforms(state[4], state[5], self._offset, [0, 0, 0, 1])
-        p.resetBasePositionAndOrientation(self.cup, pos, orn)
-        p.resetBaseVelocity(self.cup, [0, 0, 0], [0, 0, 0])
 
     def _contacts(self, body: int, exclude=()) -> list:
         """Contact points of ``body`` (as bodyA) that actually touch (PyBullet also lists

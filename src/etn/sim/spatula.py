@@ -16,12 +16,11 @@ from __future__ import annotations
 
 import pybullet
 
-from etn.sim.effectors import CONTACT_DISTANCE, Effector
+from etn.sim.effectors import CONTACT_DISTANCE, MountedTool
 from etn.sim.objects import Box, make_body
-from etn.sim.robot import HAND_LINK
 
 
-class Spatula(Effector):
+class Spatula(MountedTool):
     """A push blade, ``WIDTH`` wide, ``THICKNESS`` thick and ``HEIGHT`` tall (m).
 
     Attributes:
@@ -54,35 +53,7 @@ class Spatula(Effector):
         half = (self.THICKNESS / 2, self.WIDTH / 2, self.HEIGHT / 2)
         self.blade = make_body(world, [Box(half)], (0, 0, 1.0), mass=self.MASS,
                                color=(0.75, 0.75, 0.8, 1.0), kind="fixed", friction=self.FRICTION)
-        world._kinds.pop(self.blade, None)  # part of the robot, not a scene object
-        world.camera_hidden_ids.append(self.blade)
-        for link in range(-1, p.getNumJoints(robot.body)):  # never collide with the arm
-            p.setCollisionFilterPair(self.blade, robot.body, -1, link, 0)
-        self._offset = [0.0, 0.0, self.TOP_OFFSET + 0.5 * self.HEIGHT]
-        # Constraint frames are relative to the link's centre of mass, not its URDF frame.
-        state = p.getLinkState(robot.body, HAND_LINK)
-        com_pos, com_orn = p.invertTransform(state[2], state[3])
-        mount_pos, mount_orn = p.multiplyTransforms(com_pos, com_orn, self._offset, [0, 0, 0, 1])
-        self.mount = p.createConstraint(
-            robot.body, HAND_LINK, self.blade, -1, p.JOINT_FIXED, [0, 0, 0],
-            parentFramePosition=mount_pos, childFramePosition=[0, 0, 0],
-            parentFrameOrientation=mount_orn)
-        p.changeConstraint(self.mount, maxForce=self.MAX_FORCE)
-        self.snap()
-
-    def bodies(self) -> list[int]:
-        return [self.blade]
-
-    def constraints(self) -> list[int]:
-        return [self.mount]
-
-    def snap(self) -> None:
-        """Teleport the blade to its mounted pose on the hand (after the arm was teleported)."""
-        p = self.p
-        state = p.getLinkState(self.robot.body, HAND_LINK, computeForwardKinematics=True)
-        pos, orn = p.multiplyTransforms(state[4], state[5], self._offset, [0, 0, 0, 1])
-        p.resetBasePositionAndOrientation(self.blade, pos, orn)
-        p.resetBaseVelocity(self.blade, [0, 0, 0], [0, 0, 0])
+        self.mount_tool(self.blade, self.TOP_OFFSET + 0.5 * self.HEIGHT, self.MAX_FORCE)
 
     def contacts(self) -> list[int]:
         """Ids of the bodies the blade touches (the robot excluded), one per contact point."""
