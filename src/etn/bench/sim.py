@@ -470,6 +470,10 @@ def ravens_model_episode(env, seed: int) -> dict:
             break
         reward, _ = task.reward(world)
         total += reward
+        if task.after_step(world):  # as EtnEnv.step: the task changed the scene (a new box)
+            t0 = time.perf_counter()
+            model.settle()
+            motion_s += time.perf_counter() - t0
         if task.done():
             break
     return {"episode_s": float(sum(obs_s) + motion_s), "observations": len(obs_s),
