@@ -49,6 +49,8 @@ from etn.tasks.registry import make_task, task_names
 ACTION_KEYS = ("pick", "place")
 #: Highest height a heightmap cell can report (the camera clips at the bounds' top), m.
 MAX_HEIGHT = float(geometry.BOUNDS[2, 1])
+#: Put the bodies at rest to sleep before each motion (``etn.sim.world.World.sleep_resting``).
+SLEEP_RESTING = True
 
 
 def gym_id(task: str) -> str:
@@ -120,6 +122,11 @@ class EtnEnv(gymnasium.Env):
         if self._last is None:
             raise RuntimeError("call reset() before step()")
         pick, place = parse_action(action)
+        # Resting bodies cost nothing until touched (World.sleep_resting). Only with the
+        # suction cup, a body of its own that wakes what it nears: the gripper's fingers,
+        # links of the fixed-base arm, were seen not to wake a sleeping box (no grasp).
+        if SLEEP_RESTING and self.task.effector == "suction":
+            self.world.sleep_resting()
         ok, motion = self._run_primitive(pick, place)
         self._steps += 1
         if ok:

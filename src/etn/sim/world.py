@@ -27,6 +27,8 @@ KINDS = ("rigid", "fixed", "deformable")
 TABLE_RGBA = (0.2, 0.2, 0.2, 1.0)
 #: A body counts as at rest below this linear speed (m/s), as in Ravens.
 REST_SPEED = 0.005
+#: :meth:`World.sleep_resting` puts rigid bodies slower than this (m/s, rad/s) to sleep.
+SLEEP_SPEED, SLEEP_SPIN = 0.005, 0.5
 
 
 #: Effector name (a task's ``effector``) -> "module:Class" of its
@@ -224,6 +226,45 @@ class World:
                 if v[0] * v[0] + v[1] * v[1] + v[2] * v[2] >= limit:
                     return False
         return True
+
+    def sleep_resting(self, speed: float = SLEEP_SPEED, spin: float = SLEEP_SPIN) -> int:
+        """Put every rigid body slower than ``speed`` (m/s) and ``spin`` (rad/s) to sleep,
+        its velocity zeroed; returns how many. Returns 0 at once without a robot.
+
+        Why: resting bodies in contact (stacked disks, boxes on a pallet) are most of a
+        step's cost -- PyBullet solves their hundreds of contact points every step, 50
+        iterations each, while they do not move. A sleeping body costs next to nothing
+        and PyBullet wakes it (its whole island) as soon as an awake body's bounding box,
+        grown by the 2 cm contact threshold, overlaps its own (the arm, the cup, the held
+        object, a falling neighbour), so it still reacts to everything that reaches it.
+        ``EtnEnv.step`` calls this before each motion (the scene has just settled), as
+        sweeping-piles does for its cubes.
+        """
+        if self.robot is None:
+            return 0
+        p, cid = self.p, self.p._client
+        v2, w2, n = speed * speed, spin * spin, 0
+        # Bodies joined by constraints (a rope's beads, a held object) are left awake: a
+        # constraint keeps their island awake anyway.
+        joined = set()
+        for i in range(p.getNumConstraints()):
+            info = p.getConstraintInfo(p.getConstraintUniqueId(i))
+            joined.update((info[0], info[2]))
+        for b, kind in self._kinds.items():
+            if kind != "rigid" or b in joined:
+                continue
+            v, w = pybullet.getBaseVelocity(b, physicsClientId=cid)
+            if (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] < v2 and w[0] * w[0] + w[1] * w[1] + w[2] * w[2] < w2
+                    and p.getNumJoints(b) == 0):
+                pybullet.resetBaseVelocity(b, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+                # PyBullet only lets bodies that may sleep fall asleep. Its own sleeping
+                # (after 2 s below the threshold, a sum of squared velocities) is kept for
+                # bodies at least as still as these.
+                p.changeDynamics(b, -1, activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING,
+                                 sleepThreshold=min(v2, w2))
+                p.changeDynamics(b, -1, activationState=p.ACTIVATION_STATE_SLEEP)
+                n += 1
+        return n
 
     def settle(self, max_steps: int = 2000, speed: float = REST_SPEED) -> bool:
         """Step until every rigid body moves slower than ``speed`` m/s.
