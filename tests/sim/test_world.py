@@ -110,3 +110,13 @@ def test_reused_world_is_rebuilt_now_and_then_without_changing_episodes():
                 np.testing.assert_array_equal(u, v)
     finally:
         world.close()
+
+
+def test_building_a_world_prints_nothing_on_stdout(capfd):
+    # pybullet's C code prints "argv[0]=" per client; commands end with a key=value line.
+    from etn.sim.world import World
+
+    capfd.readouterr()
+    w = World()
+    w.close()
+    assert capfd.readouterr().out == ""

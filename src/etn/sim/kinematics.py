@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet
 import pybullet_data
-from pybullet_utils.bullet_client import BulletClient
+from etn.sim._quiet import quiet_client
 
 #: Convergence thresholds: position (m) and orientation (rad).
 POS_TOL = 1e-4
@@ -73,7 +73,7 @@ class ArmKinematics:
     """
 
     def __init__(self, urdf: str, base, scale: float, link: int, n_arm: int = 7):
-        self.p = BulletClient(connection_mode=pybullet.DIRECT)
+        self.p = quiet_client()
         self.p.setAdditionalSearchPath(pybullet_data.getDataPath())
         self.body = self.p.loadURDF(urdf, list(base), useFixedBase=True, globalScaling=scale)
         self.link, self.n_arm = link, n_arm

@@ -19,7 +19,7 @@ import importlib
 import numpy as np
 import pybullet
 import pybullet_data
-from pybullet_utils.bullet_client import BulletClient
+from etn.sim._quiet import quiet_client
 
 #: Body kinds accepted by :meth:`World.add_body`.
 KINDS = ("rigid", "fixed", "deformable")
@@ -67,7 +67,7 @@ class World:
             raise ValueError(f"unknown effector {effector!r}; valid: {', '.join(EFFECTORS)} or None")
         self.hz = int(hz)
         self.effector_name = effector
-        self.p = BulletClient(connection_mode=pybullet.DIRECT)
+        self.p = quiet_client()
         self.p.setAdditionalSearchPath(pybullet_data.getDataPath())
         self.robot = None
         self.effector = None
