@@ -76,8 +76,8 @@ def render_policy(policy, color: np.ndarray, depth: np.ndarray, demo: tuple | No
         fig.text(0.5, 0.01, f"demonstration: pick ({dx:.3f}, {dy:+.3f})   place ({ex:.3f}, {ey:+.3f}) "
                  f"θ {math.degrees(eth):+.0f}°", ha="center", fontsize=8, color="0.35")
         for ax in axes:
-            for (x, y) in ((dx, dy), (ex, ey)):
-                u, v = (y - bounds[1, 0]) / ps - 0.5, (x - bounds[0, 0]) / ps - 0.5
+            for xy in ((dx, dy), (ex, ey)):
+                u, v = coder.pixel(xy)
                 ax.plot([v], [u], marker="x", ms=7, mew=1.6, color="white")
     cbar = fig.colorbar(image, ax=list(axes), shrink=0.7, pad=0.02)
     cbar.set_label("log10 probability", fontsize=7)
@@ -114,6 +114,5 @@ def show_policy(run, data, index: int = 0, step: int = 0, out_png="policy.png", 
               "place_bin": plan["place_bin"], "width": int(width), "height": int(height)}
     if demo is not None:
         u, v = policy.coder.pixel(demo[0][:2])
-        probs = torch.softmax(plan["pick_logits"].reshape(-1).float(), 0).reshape(plan["pick_logits"].shape)
-        result["p_demo_pick"] = float(f"{float(probs[..., u, v].max()):.3g}")
+        result["p_demo_pick"] = float(f"{10.0 ** float(_log_probs(plan['pick_logits'])[u, v]):.3g}")
     return result

@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 
+from etn.geometry import wrap_angle as _wrap
+
 #: Tool-tip height (m) of the moves to the pick and of the final retreat.
 TRAVEL_Z = 0.32
 #: Height (m) of the drag above the grasp, and its speed (m/s).
@@ -104,6 +106,3 @@ def _surface(world, xy, radius: float) -> float:
     hits = [h[3][2] for h in p.rayTestBatch(starts, ends) if h[0] >= 0 and h[0] not in skip]
     return max([0.0] + hits)
 
-
-def _wrap(a: float) -> float:
-    return (float(a) + math.pi) % (2.0 * math.pi) - math.pi

@@ -33,6 +33,8 @@ class Effector:
         self.world = world
         self.robot = robot
         self.p = world.p
+        self._cid = world.p._client  # for direct pybullet calls in hot loops
+        robot.tool_length = self.tool_length
 
     def detect_contact(self) -> bool:
         """True if the tool (or what it holds) touches something."""
@@ -130,8 +132,6 @@ class Suction(MountedTool):
     def __init__(self, world, robot):
         super().__init__(world, robot)
         p = self.p
-        self._cid = p._client
-        robot.tool_length = self.tool_length
         self.cup = make_body(world, [Cylinder(self.RADIUS, self.LENGTH)], (0, 0, 1.0), mass=0.05,
                              color=(0.9, 0.9, 0.9, 1.0), kind="fixed")
         # Cup centre on the tool axis, half its length above the tip.

@@ -76,8 +76,6 @@ class ParallelGripper(Effector):
     def __init__(self, world, robot):
         super().__init__(world, robot)
         p = self.p
-        self._cid = p._client
-        robot.tool_length = self.tool_length
         body = robot.body
         self.fingers = tuple(FINGER_LINKS)
         for link in self.fingers:

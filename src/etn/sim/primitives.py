@@ -50,6 +50,8 @@ import math
 import numpy as np
 import pybullet
 
+from etn.geometry import wrap_angle as _wrap
+
 #: Tool-tip height of the final retreat (m), and the highest transfer; the robot is
 #: then entirely above the heightmap's near plane at 0.28 m.
 TRAVEL_Z = 0.32
@@ -253,9 +255,6 @@ def _retreat(robot) -> None:
     tip, yaw, _ = robot.tip_pose()
     robot.move_tip((tip[0], tip[1], max(TRAVEL_Z, tip[2])), yaw, max_steps=MOVE_BUDGET)
 
-
-def _wrap(a: float) -> float:
-    return (float(a) + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _pose(action) -> tuple[float, float, float]:

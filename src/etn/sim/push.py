@@ -40,6 +40,8 @@ import math
 import numpy as np
 
 from etn import geometry
+from etn.geometry import wrap_angle as _wrap
+from etn.sim.primitives import BLEND, MOVE_BUDGET, WRIST_MARGIN
 
 #: Tool-tip height (m) of the final retreat (see the module docstring).
 TRAVEL_Z = 0.08
@@ -56,13 +58,8 @@ MIN_TRAVEL = 0.001
 #: deceleration of a cube sliding on the table (mu g = 0.5 * 9.8).
 PUSH_SPEED = 0.9
 PUSH_ACCEL = 5.0
-#: Margin (m) kept from the wrist joint's limits when choosing the hand yaw.
-WRIST_MARGIN = 0.3
-#: Corner radius (m) of the approach.
-BLEND = 0.02
-#: Step budget of each motion (480 Hz: 2.5 s of simulated time); the push gets what its
-#: length needs at PUSH_SPEED, plus this.
-MOVE_BUDGET = 1200
+# Wrist margin, corner radius and per-motion step budget are pick_place's (the push gets
+# what its length needs at PUSH_SPEED on top of MOVE_BUDGET).
 
 
 def push(world, pick, place) -> tuple[bool, str]:
@@ -89,7 +86,7 @@ def push(world, pick, place) -> tuple[bool, str]:
         yaw = _hand_yaw(robot, pos0, pos1, u)
         for name, xy in (("start", pos0), ("end", pos1)):
             # The robot reaches the whole workspace (etn.sim.robot); check other points.
-            if not _in_workspace(xy) and not robot.reachable((xy[0], xy[1], PUSH_Z), yaw):
+            if not geometry.in_workspace(xy) and not robot.reachable((xy[0], xy[1], PUSH_Z), yaw):
                 return False, f"push {name} ({xy[0]:.3f}, {xy[1]:.3f}) is out of reach"
         return _execute(world, pos0, pos1, yaw)
     except Exception as err:  # a primitive never raises
@@ -112,11 +109,6 @@ def push_line(start, end):
         return start, start, None
     pos0 = start - back * u
     return pos0, pos0 + travel * u, u
-
-
-def _in_workspace(xy) -> bool:
-    (x0, x1), (y0, y1) = geometry.BOUNDS[0], geometry.BOUNDS[1]
-    return bool(x0 <= xy[0] <= x1 and y0 <= xy[1] <= y1)
 
 
 def _room_behind(xy, u) -> float:
@@ -179,6 +171,3 @@ def _fail(robot, reason: str) -> tuple[bool, str]:
         robot.move_tip((tip[0], tip[1], TRAVEL_Z), yaw, max_steps=MOVE_BUDGET)
     return False, reason
 
-
-def _wrap(a: float) -> float:
-    return (float(a) + math.pi) % (2.0 * math.pi) - math.pi

@@ -59,6 +59,7 @@ import math
 import numpy as np
 import pybullet
 
+from etn.geometry import wrap_angle as _wrap
 from etn.sim.kinematics import ArmKinematics
 from etn.sim.motion import YAW_SCALE, Path, time_scale
 from etn.sim.objects import Box, make_body
@@ -446,7 +447,3 @@ class Panda:
         pos[:, 2] += self.tool_length
         return pos, rot
 
-
-def _wrap(a: float) -> float:
-    """Wrap an angle to [-pi, pi)."""
-    return (float(a) + math.pi) % (2.0 * math.pi) - math.pi

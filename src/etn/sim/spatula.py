@@ -47,8 +47,6 @@ class Spatula(MountedTool):
     def __init__(self, world, robot):
         super().__init__(world, robot)
         p = self.p
-        self._cid = p._client
-        robot.tool_length = self.tool_length
         p.setPhysicsEngineParameter(numSolverIterations=self.SOLVER_ITERATIONS)
         half = (self.THICKNESS / 2, self.WIDTH / 2, self.HEIGHT / 2)
         self.blade = make_body(world, [Box(half)], (0, 0, 1.0), mass=self.MASS,
