@@ -86,7 +86,7 @@ class EtnEnv(gymnasium.Env):
 
         #: Identifies the observation renderer (stored with demonstrations).
         self.renderer = RENDERER
-        self.world = World(hz=hz, effector=self.task.effector)
+        self.world = World(hz=hz, effector=self.task.effector, solver_iterations=self.task.solver_iterations)
         self._bounds = geometry.BOUNDS.astype(np.float32)
         rows, cols = geometry.HEIGHTMAP_SHAPE
         self.observation_space = spaces.Dict({
@@ -125,13 +125,16 @@ class EtnEnv(gymnasium.Env):
         # Resting bodies cost nothing until touched (World.sleep_resting). Only with the
         # suction cup, a body of its own that wakes what it nears: the gripper's fingers,
         # links of the fixed-base arm, were seen not to wake a sleeping box (no grasp).
-        if SLEEP_RESTING and self.task.effector == "suction":
+        sleep = SLEEP_RESTING and self.task.effector == "suction"
+        if sleep:
             self.world.sleep_resting()
         ok, motion = self._run_primitive(pick, place)
         self._steps += 1
         if ok:
             self.world.settle()
             reward, details = self.task.reward(self.world)
+            if sleep:  # at rest now: asleep, it costs nothing while a new box settles
+                self.world.sleep_resting()
             if self.task.after_step(self.world):  # the task changed the scene (a new box spawned)
                 self.world.settle()
             details = {"motion": motion, "score": details["score"], "goals_left": details["goals_left"]}

@@ -27,7 +27,11 @@ def test_block_insertion_oracle_episode_sim_steps(env):
         result = run_episode(env, seed)
         assert result["total_reward"] > 0.99, seed
         steps.append(env.world.steps)  # physics steps since the reset, the reset's settle included
-        assert env.world.robot.tip_pose()[0][2] > 0.3  # retreated above the camera's near plane
+        # It rose RETREAT above the release (hidden from the camera, it need not go higher),
+        # clear of everything in the scene.
+        tops = [env.world.p.getAABB(b)[1][2] for b in env.world.rigid_ids + env.world.fixed_ids]
+        assert env.world.robot.tip_pose()[0][2] > max(tops) + 0.02
+        assert env.world.robot.body in env.world.camera_hidden_ids
     assert max(steps) < MAX_STEPS, steps
     assert np.mean(steps) < MAX_MEAN_STEPS, steps
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from etn.sim import World, box
-from etn.sim.primitives import TRAVEL_Z
+from etn.sim import camera
+from etn.sim.primitives import RETREAT, TRAVEL_Z
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +39,8 @@ def test_pick_place_moves_and_turns_a_block(world):
     assert abs(pos[2] - 0.02) < 1e-3  # resting on the table
     assert _angle_diff(_yaw(world, block), 0.2 + math.pi / 2) < math.radians(3)
     assert not world.effector.check_grasp()
-    assert world.robot.tip_pose()[0][2] > 0.28 + 0.02  # retreated above the view
+    # It rose RETREAT from where it let go (the camera does not see the robot anyway).
+    assert world.robot.tip_pose()[0][2] == pytest.approx(0.04 + RETREAT, abs=0.005)
 
 
 def test_turns_of_any_size_and_stacking(world):
@@ -105,7 +107,7 @@ def test_reach_whole_workspace(world):
     assert misses == []
 
 
-def test_robot_is_above_the_view_at_home_and_after_a_pick_place(world):
+def test_robot_is_above_the_view_at_home_and_never_seen_by_the_camera(world):
     def lowest_over_workspace():
         p, low = world.p, np.inf
         for body in (world.robot.body, world.effector.cup):
@@ -118,5 +120,15 @@ def test_robot_is_above_the_view_at_home_and_after_a_pick_place(world):
     world.reset()
     assert lowest_over_workspace() > 0.28
     box(world, (0.02, 0.02, 0.02), (0.5, 0.1))
-    assert world.pick_place((0.5, 0.1, 0.0), (0.7, -0.4, 1.0))[0]
+    # After a pick-place the arm waits low, just above the block; the heightmap is the
+    # one taken with the arm sent home (teleported: the block does not move).
+    assert world.pick_place((0.5, 0.1, 0.0), (0.6, -0.2, 0.0))[0]
+    world.settle()
+    assert lowest_over_workspace() < 0.1
+    low = camera.render(world)
+    assert world.robot.go_home()
+    world.effector.snap()
     assert lowest_over_workspace() > 0.28
+    at_home = camera.render(world)
+    np.testing.assert_array_equal(low["color"], at_home["color"])
+    np.testing.assert_array_equal(low["depth"], at_home["depth"])

@@ -120,3 +120,24 @@ def test_building_a_world_prints_nothing_on_stdout(capfd):
     w = World()
     w.close()
     assert capfd.readouterr().out == ""
+
+
+def test_chaotic_scene_does_not_depend_on_what_the_world_simulated_before():
+    """The rope collapses from a column (chaotic): a reused world must still play a seed as a
+    fresh one does, which needs PyBullet's sorted overlapping pairs."""
+    from etn.env import EtnEnv
+
+    def bead_states(env):
+        p = env.world.p
+        return np.array([sum(p.getBasePositionAndOrientation(b), ()) for b in env.world.rigid_ids])
+
+    fresh, reused = EtnEnv("manipulating-rope"), EtnEnv("manipulating-rope")
+    try:
+        reused.reset(seed=1)
+        reused.step(reused.oracle_action())
+        fresh.reset(seed=5)
+        reused.reset(seed=5)
+        np.testing.assert_array_equal(bead_states(fresh), bead_states(reused))
+    finally:
+        fresh.close()
+        reused.close()

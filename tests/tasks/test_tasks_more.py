@@ -11,6 +11,7 @@ import pytest
 from tasks_helpers import build, scene_world, teleport
 
 from etn.data.demos import make_demo_env, run_episode
+from etn.env import EtnEnv
 from etn.sim import kit_shapes, shapes
 from etn.sim.objects import Box, Cylinder
 from etn.tasks import make_task
@@ -256,7 +257,39 @@ def test_pallet_spawns_are_seeded(world):
     assert runs[0] == runs[1] and len(set(runs[0])) == 3
 
 
+def test_pallet_box_spawned_between_actions_lands_before_the_observation():
+    """EtnEnv puts resting bodies to sleep before each motion, the waiting boxes too; a box
+    spawned after the action must still fall onto the table, not hang asleep in the air."""
+    env = EtnEnv("palletizing-boxes")
+    try:
+        env.reset(seed=1)
+        for _ in range(2):
+            obs, *_ = env.step(env.oracle_action())
+            box = next(b for b in env.task.boxes if env.task._in_spawn_area(env.world, b))
+            assert env.world.pose(box)[0][2] < BOX_SIZE[2] / 2 + 0.005
+            # ... and the observation shows it there: nothing in the spawn half stands higher.
+            spawn_half = obs["depth"][: obs["depth"].shape[0] // 2]
+            assert spawn_half.max() < BOX_SIZE[2] + 0.005
+    finally:
+        env.close()
+
+
 # ------------------------------------------------------------------ manipulating-rope
+def test_rope_links_hold_through_drags():
+    """The rope's world runs 10 solver iterations (ManipulatingRope.solver_iterations): its
+    links still hold, neighbours staying about one spacing apart after the oracle's drags."""
+    env = EtnEnv("manipulating-rope")
+    try:
+        env.reset(seed=3)
+        assert env.world.p.getPhysicsEngineParameters()["numSolverIterations"] == 10
+        for _ in range(2):
+            env.step(env.oracle_action())
+            pos = np.array([env.world.pose(b)[0] for b in env.task.goals[0].objects])
+            assert np.linalg.norm(np.diff(pos, axis=0), axis=1).max() < shapes.BEAD_SPACING + 0.004
+    finally:
+        env.close()
+
+
 def test_rope_targets_and_either_direction(world):
     task = make_task("manipulating-rope")
     build(world, task, 1)

@@ -32,7 +32,8 @@ Ravens' ``environment.py`` / ``tasks/primitives.py``, a modelled episode is:
   (``plane/plane.urdf``, here pybullet_data's textured ``plane.urdf``) and its grey
   workspace (a 0.5 x 1 m visual box) are added to the model's scene as visual-only
   bodies, so the images show what Ravens' show.
-* **Motion**: Ravens' ``PickPlace`` (height 0.32, speed 0.01) played with our Panda
+* **Motion**: Ravens' ``PickPlace`` (height 0.32, speed 0.01; for manipulating-rope
+  height 0.02 and speed 0.001, as Ravens' rope task sets them) played with our Panda
   and our suction cup: ``movej`` moves the joint targets by 0.01 rad per simulation
   step (the step's norm, towards the goal, from the joints' measured angles, one
   ``getJointState`` per joint as Ravens does) under POSITION_CONTROL with gain 1 and
@@ -97,6 +98,11 @@ RAVENS_ORACLE_ZRANGE = (999.7, 1001.0)
 RAVENS_HEIGHT = 0.32
 RAVENS_SPEED = 0.01
 RAVENS_DELTA = 0.001
+#: Ravens' ``PickPlace(height, speed)`` per task primitive where it is not the default
+#: (manipulating-rope: ``PickPlace(height=0.02, speed=0.001)``, our ``pick_drag``).
+RAVENS_PICK_PLACE_ARGS = {"etn.sim.drag:pick_drag": (0.02, 0.001)}
+#: PyBullet's default solver iterations, which Ravens keeps.
+RAVENS_SOLVER_ITERATIONS = 50
 #: Ravens' 5 s movej timeout, as simulated steps at 480 Hz.
 RAVENS_MOVEJ_STEPS = 2400
 #: Bound on the number of 1 mm descent moves (1 m).
@@ -162,7 +168,7 @@ def run(task: str = "block-insertion", episodes: int = 20, seed_start: int = 1, 
             if world is not None:
                 sim_steps.append(world.steps)
             if model_env is not None and k < n_model:
-                model.append(ravens_model_episode(model_env, seed))
+                model.append(ravens_model_episode(model_env, seed, max_actions=result["n_steps"]))
     finally:
         for e in (env, model_env):
             close = getattr(e, "close", None)
@@ -357,8 +363,10 @@ class RavensModel:
                          self.pb.getQuaternionFromEuler((math.pi, 0.0, 0.0)))
         return pos.tolist(), quat
 
-    def pick_place(self, pick, place) -> bool:
-        """Ravens' ``PickPlace.__call__`` with picks/places (x, y, theta); True on a timeout."""
+    def pick_place(self, pick, place, height: float = RAVENS_HEIGHT, speed: float = RAVENS_SPEED) -> bool:
+        """Ravens' ``PickPlace(height, speed).__call__`` with picks/places (x, y, theta); True on a
+        timeout. As in Ravens, ``height`` and ``speed`` set the lift after the grasp and the
+        carry and descent to the place; the approach and the retreats keep 0.32 m and 0.01."""
         from etn.sim import primitives
 
         world, cup = self.world, self.cup
@@ -377,20 +385,20 @@ class RavensModel:
             if timeout:
                 return True
         cup.activate()
-        postpick = np.array([px, py, top + RAVENS_HEIGHT])
-        timeout |= self.movep(self.tool_pose(postpick, pick_yaw))
+        postpick = np.array([px, py, top + height])
+        timeout |= self.movep(self.tool_pose(postpick, pick_yaw), speed)
         if cup.check_grasp():
             lo, _ = world.p.getAABB(cup.held_id)
             tip, _, _ = self.robot.tip_pose()
             hang = max(0.0, float(tip[2] - lo[2]))
             below = float(primitives._surfaces(world, primitives._disc((qx, qy), 0.005), top=1.0).max())
             place_z = below + hang / 2  # Ravens' place pose: the object's centre on its target
-            target = np.array([qx, qy, place_z + RAVENS_HEIGHT])
+            target = np.array([qx, qy, place_z + height])
             for _ in range(RAVENS_MAX_DESCENT):
                 if cup.detect_contact():
                     break
                 target[2] -= RAVENS_DELTA
-                timeout |= self.movep(self.tool_pose(target, place_yaw))
+                timeout |= self.movep(self.tool_pose(target, place_yaw), speed)
                 if timeout:
                     return True
             cup.release()
@@ -434,33 +442,48 @@ class RavensModel:
         self.steps += self.world.steps - before
 
 
-def ravens_model_episode(env, seed: int) -> dict:
+def ravens_model_episode(env, seed: int, max_actions: int | None = None) -> dict:
     """One modelled Ravens episode of ``env``'s task on ``seed`` (see the module docstring).
 
     The scene is ``env.reset(seed)``'s (not timed: Ravens' reset is not modelled); the
-    oracle (not timed) picks the actions. Returns ``episode_s`` (observations + motion),
-    ``observations``, ``observations_s``, ``motion_s``, ``sim_steps``, ``ik_calls``,
+    oracle (not timed) picks the actions, at most ``max_actions`` of them (``run`` passes
+    the number our episode took, so that an episode the model's motion fails -- as the
+    rope's does -- is not charged more actions than ours). The physics runs with Ravens'
+    settings (PyBullet's default 50 solver iterations) whatever the task declares.
+    Returns ``episode_s`` (observations + motion), ``observations``, ``observations_s``, ``motion_s``, ``sim_steps``, ``ik_calls``,
     ``actions``, ``total_reward``, and apart ``oracle_renders`` (how many the scene and
     the actions cost Ravens) and ``oracle_render_s`` (one of them, timed).
     """
-    from etn.env import parse_action
-
     inner = getattr(env, "unwrapped", env)
     inner.reset(seed=int(seed))
     world, task = inner.world, inner.task
+    world.p.setPhysicsEngineParameter(numSolverIterations=RAVENS_SOLVER_ITERATIONS)
+    try:
+        return _model_episode(inner, world, task, max_actions)
+    finally:  # the world's own setting again, for its next reset's scene
+        world.p.setPhysicsEngineParameter(numSolverIterations=world.solver_iterations or RAVENS_SOLVER_ITERATIONS)
+
+
+def _model_episode(inner, world, task, max_actions) -> dict:
+    from etn.env import parse_action
+
     scene_bodies = len(world.rigid_ids) + len(world.fixed_ids) + len(world.deformable_ids)
     model = RavensModel(world)
     model.add_scenery()
     oracle_s = model.render_oracle()
     obs_s = [model.observe()]  # reset() ends with step(): one observation
     motion_s, total, actions = 0.0, 0.0, 0
-    for _ in range(int(task.max_steps)):
+    limit = int(task.max_steps) if max_actions is None else min(int(task.max_steps), int(max_actions))
+    for _ in range(limit):
         action = inner.oracle_action()
         if action is None:
             break
         pick, place = parse_action(action)
         t0 = time.perf_counter()
-        timeout = (model.push if task.primitive == "etn.sim.push:push" else model.pick_place)(pick, place)
+        if task.primitive == "etn.sim.push:push":
+            timeout = model.push(pick, place)
+        else:
+            timeout = model.pick_place(pick, place, *RAVENS_PICK_PLACE_ARGS.get(task.primitive, ()))
         if not timeout:
             model.settle()
         motion_s += time.perf_counter() - t0

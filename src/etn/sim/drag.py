@@ -1,30 +1,37 @@
 """A low pick-and-place for linked bodies (the rope's beads): Ravens' PickPlace with height 0.02.
 
 ``pick_drag(world, pick=(x, y, theta), place=(x, y, theta)) -> (ok, reason)``, like
-``etn.sim.primitives.pick_place``, except that the grasped body is lifted only
-``LIFT`` above where it was grasped and dragged at that height, slowly and without
-contact checks (the rest of the rope trails over the table, touching the held bead),
-to the place column. There it is lowered at ``CONTACT_SPEED`` until it touches
-something it is not linked to by a constraint (the table, a bead farther along),
-released, and the tool rises to ``TRAVEL_Z``.
+``etn.sim.primitives.pick_place``:
+
+1. Approach and grasp as the suction primitive does (``primitives._approach``: over at
+   the lowest height clear of the scene, down until the cup touches a bead).
+2. One motion, its corners rounded by ``BLEND`` arcs: lift the bead only ``LIFT``
+   above where it was grasped, drag it at that height at ``DRAG_SPEED`` to the place
+   column (the rest of the rope trails over the table, pulled along by its links), and
+   lower it at ``CONTACT_SPEED`` until something holds it up -- the table or another
+   bead under it (a contact whose normal is within ``SUPPORT_NORMAL_Z`` of vertical;
+   its neighbours touch it from the sides all the time, so "any contact" would not do).
+3. Release and rise ``RETREAT`` above the place. The arm is hidden from the heightmap
+   camera, and nothing in a rope scene stands higher than a few beads, so the tool
+   does not go up to ``primitives.TRAVEL_Z``; the next approach starts from there.
 """
 
 from __future__ import annotations
 
-import math
-
-import numpy as np
-
 from etn.geometry import wrap_angle as _wrap
+from etn.sim import primitives
 
-#: Tool-tip height (m) of the moves to the pick and of the final retreat.
-TRAVEL_Z = 0.32
-#: Height (m) of the drag above the grasp, and its speed (m/s).
-LIFT, DRAG_SPEED = 0.02, 0.15
-#: Speed (m/s) of the contact searches; they go at most this far below the table (m).
-CONTACT_SPEED, OVERSHOOT = 0.1, 0.02
-#: The fast part of the approach ends this far above the highest surface below (m).
-APPROACH = 0.01
+#: Height (m) of the drag above the grasp, and its speed (m/s); faster drags were seen to
+#: fling the rope's tail (25 of 30 test seeds solved at 0.35 m/s, 30 of 30 at 0.25).
+LIFT, DRAG_SPEED = 0.02, 0.25
+#: A contact holds the held bead up when its normal is this close to vertical (cos).
+SUPPORT_NORMAL_Z = 0.7
+#: Speed (m/s) of the final descent; it goes at most this far below the grasp height (m).
+CONTACT_SPEED, OVERSHOOT = 0.2, 0.02
+#: Corner radius (m) of the lift-drag-lower motion (within the lift).
+BLEND = 0.005
+#: Rise (m) of the tool after the release.
+RETREAT = 0.03
 #: Step budget of one motion.
 MOVE_BUDGET = 4000
 
@@ -42,67 +49,39 @@ def pick_drag(world, pick, place) -> tuple[bool, str]:
 
     def fail(reason: str) -> tuple[bool, str]:
         cup.release()
-        tip, yaw, _ = robot.tip_pose()
-        robot.move_tip((tip[0], tip[1], max(TRAVEL_Z, tip[2])), yaw, max_steps=MOVE_BUDGET)
+        primitives._retreat(robot)
         return False, reason
 
-    top = _surface(world, (px, py), cup.RADIUS)
-    for target, speed, until in (((px, py, TRAVEL_Z), None, None), ((px, py, top + APPROACH), None, None),
-                                 ((px, py, -OVERSHOOT), CONTACT_SPEED, cup.detect_contact)):
-        ok, reason = _move(robot, target, pick_yaw, speed, until)
-        if not ok:
-            return fail(f"pick: {reason}")
-    if reason != "stopped":
-        return fail(f"pick: no contact down to tool height {-OVERSHOOT:.3f} m")
+    def rise(xy, yaw) -> tuple[bool, str]:
+        tip = robot.tip_pose()[0]
+        return robot.move_tip((xy[0], xy[1], float(tip[2]) + RETREAT), yaw, max_steps=MOVE_BUDGET)
+
+    ok, reason = primitives._approach(world, (px, py), pick_yaw)
+    if not ok:
+        return fail(f"pick: {reason}")
     cup.activate()
     if not cup.check_grasp():
         cup.release()
-        ok, reason = _move(robot, (px, py, TRAVEL_Z), pick_yaw)
+        ok, reason = rise((px, py), pick_yaw)
         return (True, "nothing grasped") if ok else (False, f"lift: {reason}")
     held, grasp_z = cup.held_id, float(robot.tip_pose()[0][2])
-    linked = _linked(world, held)
+    tool = {robot.body, *cup.bodies()}
 
-    def touches() -> bool:  # the held body touches something it is not linked to
+    def supported() -> bool:  # something holds the held bead up: the table, another bead
         for c in world.p.getContactPoints(bodyA=held):
-            if c[8] < 1e-3 and c[2] not in linked:
+            # c[7] is the contact normal on B, pointing to the held bead: up when B is below.
+            if c[8] < 1e-3 and c[2] not in tool and c[7][2] > SUPPORT_NORMAL_Z:
                 return True
         return False
 
     drag_z = grasp_z + LIFT
-    for target, speed, until in (((px, py, drag_z), DRAG_SPEED, None), ((qx, qy, drag_z), DRAG_SPEED, None),
-                                 ((qx, qy, grasp_z - LIFT - OVERSHOOT), CONTACT_SPEED, touches)):
-        ok, reason = _move(robot, target, place_yaw, speed, until)
-        if not ok:
-            return fail(f"place: {reason}")
+    points = [(px, py, drag_z), (qx, qy, drag_z), (qx, qy, grasp_z - LIFT - OVERSHOOT)]
+    # The bead rests on the table until lifted: look for support only after the drag.
+    ok, reason = robot.move_path(points, [pick_yaw, place_yaw, place_yaw], blend=BLEND,
+                                 segment_speeds=[DRAG_SPEED, DRAG_SPEED, CONTACT_SPEED],
+                                 max_steps=MOVE_BUDGET, until=supported, until_after=2)
+    if not ok:
+        return fail(f"place: {reason}")
     cup.release()
-    ok, reason = _move(robot, (qx, qy, TRAVEL_Z), place_yaw)
+    ok, reason = rise((qx, qy), place_yaw)
     return (True, "placed") if ok else (False, f"retreat: {reason}")
-
-
-def _move(robot, target, yaw, speed=None, until=None) -> tuple[bool, str]:
-    kwargs = {} if speed is None else {"speed": speed}
-    return robot.move_tip(target, yaw, max_steps=MOVE_BUDGET, until=until, **kwargs)
-
-
-def _linked(world, body: int) -> set:
-    """``body``, the bodies joined to it by a constraint, and the robot's bodies."""
-    p = world.p
-    out = {body, world.robot.body, world.effector.cup}
-    for i in range(p.getNumConstraints()):
-        info = p.getConstraintInfo(p.getConstraintUniqueId(i))
-        if body in (info[0], info[2]):
-            out.update((info[0], info[2]))
-    return out
-
-
-def _surface(world, xy, radius: float) -> float:
-    """Highest surface (m) under a disc of ``radius`` at ``xy`` (robot skipped); 0 for the table."""
-    p = world.p
-    offsets = [(0.0, 0.0)] + [(radius * math.cos(a), radius * math.sin(a)) for a in np.linspace(0, 2 * math.pi, 8,
-                                                                                               endpoint=False)]
-    starts = [[xy[0] + dx, xy[1] + dy, TRAVEL_Z] for dx, dy in offsets]
-    ends = [[xy[0] + dx, xy[1] + dy, -0.01] for dx, dy in offsets]
-    skip = {world.robot.body, world.effector.cup}
-    hits = [h[3][2] for h in p.rayTestBatch(starts, ends) if h[0] >= 0 and h[0] not in skip]
-    return max([0.0] + hits)
-

@@ -25,7 +25,8 @@ Sequence
    above what lies under the closed fingers or the palm at the place (over a fixture's
    walls, the object is let go from there and drops in). Transfer heights keep the whole
    hand's reach (:func:`tool_reach`) clear; accelerations are ``CARRY_MOTION``'s.
-5. Release: open the fingers 1 cm, then rise straight up to ``TRAVEL_Z``.
+5. Release: if the object touched its support, set it down (``SET_DOWN`` lower, never
+   below the floor); open the fingers 1 cm, then rise straight up to ``TRAVEL_Z``.
 
 Every motion has a step budget; an unreachable pose or a timed-out motion returns
 ``(False, reason)`` after letting go and rising. Nothing raises, nothing hangs.
@@ -50,6 +51,11 @@ FLOOR_CLEARANCE = 0.003
 OPEN_MARGIN = 0.008
 #: The descent around the object starts this far (m) above its top (or what lies under the fingers).
 APPROACH_GAP = 0.01
+#: Once the carried object touches its support, the hand goes this much (m) lower, at this
+#: speed (m/s), before the fingers open: pressed onto its support, the object stays put.
+#: Opened with the object barely touching (or just above) it, one finger was seen to drag
+#: the object up to 1 cm along as they parted.
+SET_DOWN, SET_DOWN_SPEED = 0.003, 0.05
 #: Radius (m) of the disc under the pick point whose highest surface is the object's top.
 TOP_RADIUS = 0.004
 #: Spacing (m) of the rays along the closing line that find the object's extent, and
@@ -195,6 +201,13 @@ def grasp_place(world, pick, place) -> tuple[bool, str]:
                         min_reach=tool_reach(opening), motion=CARRY_MOTION)
     if not ok:
         return let_go_and_rise(f"place: {reason}")
+    if reason == "stopped":  # it touched its support: set it down on it before opening
+        tip, yaw, _ = robot.tip_pose()
+        target = max(float(tip[2]) - SET_DOWN, floor + FLOOR_CLEARANCE)
+        if target < tip[2]:
+            ok, reason = robot.move_tip((tip[0], tip[1], target), yaw, speed=SET_DOWN_SPEED, max_steps=MOVE_BUDGET)
+            if not ok:
+                return let_go_and_rise(f"set down: {reason}")
     grip.release()
     grip.move_fingers(grip.target_opening)
     ok, reason = robot.move_tip((qx, qy, TRAVEL_Z), place_yaw, max_steps=MOVE_BUDGET)

@@ -55,6 +55,9 @@ from etn.geometry import wrap_angle as _wrap
 #: Tool-tip height of the final retreat (m), and the highest transfer; the robot is
 #: then entirely above the heightmap's near plane at 0.28 m.
 TRAVEL_Z = 0.32
+#: Rise (m) of the tool after a release. The robot is hidden from the heightmap camera,
+#: so it need not go up to TRAVEL_Z to be out of view.
+RETREAT = 0.05
 #: Speed (m/s) of the final slow contact search.
 CONTACT_SPEED = 0.1
 #: The fast approach ends this far (m) above the highest surface found below (the rays
@@ -118,10 +121,16 @@ def pick_place(world, pick, place) -> tuple[bool, str]:
     if not ok:
         return fail(f"place: {reason}")
     cup.release()
-    ok, reason = robot.move_tip((qx, qy, TRAVEL_Z), place_yaw, max_steps=MOVE_BUDGET)
+    ok, reason = robot.move_tip((qx, qy, _retreat_height(robot)), place_yaw, max_steps=MOVE_BUDGET)
     if not ok:
         return False, f"retreat: {reason}"
     return True, "placed"
+
+
+def _retreat_height(robot) -> float:
+    """Where the tool rises to after a release: ``RETREAT`` above where it let go (at most
+    ``TRAVEL_Z``); the next approach flies from there at the height the scene needs."""
+    return float(min(TRAVEL_Z, robot.tip_pose()[0][2] + RETREAT))
 
 
 def _approach(world, xy, yaw: float) -> tuple[bool, str]:

@@ -190,6 +190,8 @@ HANOI_BASE = (0.11, 0.35, 0.01)
 #: Disks, smallest first: rim inradii (m); hole inradius and thickness (m).
 HANOI_DISK_RADII = (0.032, 0.040, 0.048)
 HANOI_HOLE, HANOI_DISK_THICKNESS = 0.009, 0.015
+#: Height (m) of the three feet under a disk's collision ring, and their distance from its centre.
+HANOI_FOOT, HANOI_FOOT_RADIUS = 0.001, 0.015
 
 
 def hanoi_peg_xy(k: int) -> tuple[float, float]:
@@ -212,17 +214,34 @@ def hanoi_stand(world, xy, yaw: float = 0.0, color="gray") -> int:
     return make_body(world, hanoi_stand_parts(), (xy[0], xy[1], 0.0), yaw=yaw, color=rgba(color), fixed=True)
 
 
-def hanoi_disk_parts(size: int, segments: int = 8) -> list[Box]:
-    """Disk ``size`` (0 smallest .. 2 largest): a ring that slides onto a peg. Its
-    collision is an 8-sided ring (cheap contacts between stacked disks); it is drawn
-    with 16 sides (:func:`hanoi_disk`)."""
+def hanoi_disk_parts(size: int, segments: int = 16) -> list[Box]:
+    """Disk ``size`` (0 smallest .. 2 largest) as drawn: a ring of ``segments`` sides that
+    slides onto a peg."""
     return ring_parts(HANOI_DISK_RADII[size], HANOI_HOLE, HANOI_DISK_THICKNESS, segments=segments)
 
 
+def hanoi_disk_collision_parts(size: int, segments: int = 8) -> list[Box]:
+    """Disk ``size``'s collision: an 8-sided ring standing on three feet.
+
+    Why feet: a ring of boxes resting flat on another touches it with every pair of
+    overlapping boxes, four points each (~180 contact points per pair of stacked disks,
+    1.4 ms per step for a tower of three). Three 4 mm feet, ``HANOI_FOOT`` tall, at
+    ``HANOI_FOOT_RADIUS`` from the centre (over every disk's annulus and the base
+    plate) carry the disk instead: ~4x fewer contacts, a stable tripod, same thickness.
+    """
+    t, foot = HANOI_DISK_THICKNESS, HANOI_FOOT
+    ring = [Box((b.half_extents[0], b.half_extents[1], b.half_extents[2] - foot / 2), (b.offset[0], b.offset[1], foot / 2),
+                yaw=b.yaw) for b in ring_parts(HANOI_DISK_RADII[size], HANOI_HOLE, t, segments=segments)]
+    feet = [Box((0.002, 0.002, foot / 2), (HANOI_FOOT_RADIUS * math.cos(a), HANOI_FOOT_RADIUS * math.sin(a),
+                                          -t / 2 + foot / 2), yaw=a)
+            for a in (2 * math.pi * k / 3 for k in range(3))]
+    return ring + feet
+
+
 def hanoi_disk(world, position, size: int, yaw: float = 0.0, color="red", mass: float = 0.1) -> int:
-    """A movable disk centred at ``position`` (x, y, z); see :func:`hanoi_disk_parts`."""
-    return make_body(world, hanoi_disk_parts(size), position, yaw=yaw, mass=mass, color=rgba(color),
-                     visual_parts=hanoi_disk_parts(size, segments=16))
+    """A movable disk centred at ``position`` (x, y, z); see :func:`hanoi_disk_collision_parts`."""
+    return make_body(world, hanoi_disk_collision_parts(size), position, yaw=yaw, mass=mass, color=rgba(color),
+                     visual_parts=hanoi_disk_parts(size))
 
 
 # ------------------------------------------------------------------- rope

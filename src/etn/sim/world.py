@@ -49,6 +49,8 @@ class World:
         hz: simulation rate; one :meth:`step` advances 1/hz seconds.
         effector: ``"suction"`` for a Panda with a suction cup, or ``None``
             for a scene-only world without a robot (handy for fast scene tests).
+        solver_iterations: PyBullet's constraint-solver iterations per step (None:
+            PyBullet's default, 50); a task may declare fewer (see ``Task.solver_iterations``).
 
     Attributes:
         p: the world's own bullet client (use it instead of ``pybullet``).
@@ -62,10 +64,13 @@ class World:
 
     REBUILD_EVERY = 100
 
-    def __init__(self, hz: int = 480, effector: str | None = "suction"):
+    def __init__(self, hz: int = 480, effector: str | None = "suction", solver_iterations: int | None = None):
         if effector is not None and effector not in EFFECTORS:
             raise ValueError(f"unknown effector {effector!r}; valid: {', '.join(EFFECTORS)} or None")
+        if solver_iterations is not None and int(solver_iterations) < 1:
+            raise ValueError(f"solver_iterations must be >= 1 or None, got {solver_iterations!r}")
         self.hz = int(hz)
+        self.solver_iterations = None if solver_iterations is None else int(solver_iterations)
         self.effector_name = effector
         self.p = quiet_client()
         self.p.setAdditionalSearchPath(pybullet_data.getDataPath())
@@ -105,6 +110,11 @@ class World:
         p.resetSimulation()
         p.setGravity(0.0, 0.0, -9.8)
         p.setTimeStep(1.0 / self.hz)
+        # Sorted overlapping pairs: without this the solver's order (and so a chaotic
+        # scene such as the rope's collapse) depends on what the world simulated before.
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
+        if self.solver_iterations is not None:
+            p.setPhysicsEngineParameter(numSolverIterations=self.solver_iterations)
         self._kinds = {}
         self.camera_hidden_ids = []
         self.steps = 0
@@ -270,11 +280,13 @@ class World:
         """Step until every rigid body moves slower than ``speed`` m/s.
 
         Returns False if they are still moving after ``max_steps`` steps.
-        At least one step is always taken so that fresh contacts are resolved.
+        At least two steps are always taken: fresh contacts get resolved, and a body just
+        woken from sleep (PyBullet wakes it during a step, and it has no velocity until the
+        next) has started to move -- a teleported box would otherwise stay in mid-air.
         """
-        for _ in range(max(1, int(max_steps))):
+        for k in range(max(2, int(max_steps))):
             self.step()
-            if self.is_at_rest(speed):
+            if k > 0 and self.is_at_rest(speed):
                 return True
         return False
 

@@ -165,6 +165,8 @@ class Task:
     max_steps = 10
     effector = "suction"
     primitive = "pick_place"
+    #: PyBullet solver iterations per step for this task's world (None: PyBullet's 50).
+    solver_iterations: int | None = None
     #: "train" or "test": for tasks whose assets differ by split; only assembling-kits
     #: uses it (train shapes 0-13, test shapes 14-19), the others ignore it.
     mode = "train"

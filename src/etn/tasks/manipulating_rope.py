@@ -24,6 +24,10 @@ class ManipulatingRope(Task):
     max_steps = 20
     #: Ravens drags the rope: lifted 2 cm only, slowly (``etn.sim.drag``).
     primitive = "etn.sim.drag:pick_drag"
+    #: 20 beads and 19 links make the constraint solver most of a step's cost; 10
+    #: iterations (PyBullet's default is 50) keep the oracle's success and the links'
+    #: stretch (tests/tasks/test_tasks_more.py) while making a step ~2.5x cheaper.
+    solver_iterations = 10
 
     def reset(self, world, rng):
         super().reset(world, rng)

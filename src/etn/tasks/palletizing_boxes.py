@@ -86,6 +86,9 @@ class PalletizingBoxes(Task):
         quat = world.p.getQuaternionFromEuler([0, 0, self.rng.uniform(0, 2 * math.pi)])
         world.p.resetBasePositionAndOrientation(box, SPAWN_XYZ, quat)
         world.p.resetBaseVelocity(box, [0, 0, 0], [0, 0, 0])
+        # A waiting box may have been put to sleep (World.sleep_resting); teleporting does
+        # not wake it, and asleep it would hang in the air until the arm came near.
+        world.p.changeDynamics(box, -1, activationState=world.p.ACTIVATION_STATE_WAKE_UP)
 
     def _in_spawn_area(self, world, box) -> bool:
         x, y, _ = world.pose(box)[0]
