@@ -64,3 +64,25 @@ def test_ravens_cameras_see_the_scene_and_the_robot():
         assert camera.render(env.world)["depth"].max() < 0.1
     finally:
         env.close()
+
+
+def test_rope_model_uses_ravens_rope_primitive_and_physics(monkeypatch):
+    """manipulating-rope: Ravens' PickPlace(height=0.02, speed=0.001), PyBullet's 50 solver
+    iterations while modelled (the task's own 10 back afterwards), at most our action count."""
+    from etn.env import EtnEnv
+
+    calls = []
+    real = sim.RavensModel.pick_place
+
+    def spy(self, pick, place, height=sim.RAVENS_HEIGHT, speed=sim.RAVENS_SPEED):
+        calls.append((height, speed, self.world.p.getPhysicsEngineParameters()["numSolverIterations"]))
+        return real(self, pick, place, height, speed)
+
+    monkeypatch.setattr(sim.RavensModel, "pick_place", spy)
+    env = EtnEnv("manipulating-rope")
+    try:
+        out = sim.ravens_model_episode(env, 3, max_actions=1)
+        assert out["actions"] == 1 and calls == [(0.02, 0.001, 50)]
+        assert env.world.p.getPhysicsEngineParameters()["numSolverIterations"] == 10
+    finally:
+        env.close()

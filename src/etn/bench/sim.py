@@ -450,8 +450,8 @@ def ravens_model_episode(env, seed: int, max_actions: int | None = None) -> dict
     the number our episode took, so that an episode the model's motion fails -- as the
     rope's does -- is not charged more actions than ours). The physics runs with Ravens'
     settings (PyBullet's default 50 solver iterations) whatever the task declares.
-    Returns ``episode_s`` (observations + motion), ``observations``, ``observations_s``, ``motion_s``, ``sim_steps``, ``ik_calls``,
-    ``actions``, ``total_reward``, and apart ``oracle_renders`` (how many the scene and
+    Returns ``episode_s`` (observations + motion), ``observations``, ``observations_s``,
+    ``motion_s``, ``sim_steps``, ``ik_calls``, ``actions``, ``total_reward``, and apart ``oracle_renders`` (how many the scene and
     the actions cost Ravens) and ``oracle_render_s`` (one of them, timed).
     """
     inner = getattr(env, "unwrapped", env)
@@ -461,7 +461,8 @@ def ravens_model_episode(env, seed: int, max_actions: int | None = None) -> dict
     try:
         return _model_episode(inner, world, task, max_actions)
     finally:  # the world's own setting again, for its next reset's scene
-        world.p.setPhysicsEngineParameter(numSolverIterations=world.solver_iterations or RAVENS_SOLVER_ITERATIONS)
+        own = world.solver_iterations or RAVENS_SOLVER_ITERATIONS
+        world.p.setPhysicsEngineParameter(numSolverIterations=own)
 
 
 def _model_episode(inner, world, task, max_actions) -> dict:

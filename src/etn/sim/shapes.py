@@ -230,8 +230,9 @@ def hanoi_disk_collision_parts(size: int, segments: int = 8) -> list[Box]:
     plate) carry the disk instead: ~4x fewer contacts, a stable tripod, same thickness.
     """
     t, foot = HANOI_DISK_THICKNESS, HANOI_FOOT
-    ring = [Box((b.half_extents[0], b.half_extents[1], b.half_extents[2] - foot / 2), (b.offset[0], b.offset[1], foot / 2),
-                yaw=b.yaw) for b in ring_parts(HANOI_DISK_RADII[size], HANOI_HOLE, t, segments=segments)]
+    ring = [Box((b.half_extents[0], b.half_extents[1], b.half_extents[2] - foot / 2),
+                (b.offset[0], b.offset[1], foot / 2), yaw=b.yaw)
+            for b in ring_parts(HANOI_DISK_RADII[size], HANOI_HOLE, t, segments=segments)]
     feet = [Box((0.002, 0.002, foot / 2), (HANOI_FOOT_RADIUS * math.cos(a), HANOI_FOOT_RADIUS * math.sin(a),
                                           -t / 2 + foot / 2), yaw=a)
             for a in (2 * math.pi * k / 3 for k in range(3))]
