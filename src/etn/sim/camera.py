@@ -22,9 +22,10 @@ Two TinyRenderer facts (measured, see tests/sim/test_camera.py) shape the matrix
 
 Speed: the table has no visual shape (pixels where nothing is drawn are painted
 the table colour in numpy), and the bodies in ``world.camera_hidden_ids`` (the
-robot and effector, which sit above the near plane whenever an observation is
-taken) are made transparent for the call, since TinyRenderer skips alpha-0
-shapes. Rasterising the Panda's meshes would otherwise cost ~15 ms per image.
+robot and effector) are made transparent for the call, since TinyRenderer skips
+alpha-0 shapes. Rasterising the Panda's meshes would otherwise cost ~15 ms per
+image, and the arm may wait low over the scene (the suction primitive retreats only
+5 cm): hidden, it is never in the heightmap (tests/sim/test_suction.py).
 """
 
 from __future__ import annotations

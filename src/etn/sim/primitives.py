@@ -18,8 +18,10 @@ Sequence
    touches something (fast to ``APPROACH`` above the highest surface under the
    object's footprint at the place, found by rays at the footprint's points,
    then slowly, down to the table if need be: into a fixture, for instance).
-4. Release and rise straight up to ``TRAVEL_Z`` (above the heightmap's near plane
-   at 0.28 m), where the robot is out of view.
+4. Release and rise straight up by ``RETREAT`` (5 cm). The heightmap camera does not
+   see the robot (``etn.sim.camera`` hides it), so the arm waits there, low, instead
+   of climbing to ``TRAVEL_Z`` and back down for the next pick (a fifth fewer
+   simulation steps per pick-and-place); failed motions still rise to ``TRAVEL_Z``.
 
 Heights of the moves: the tool travels only as high as the scene needs. The
 transfer of step 3 (and the approach of step 1) runs at the lowest height that
@@ -52,8 +54,8 @@ import pybullet
 
 from etn.geometry import wrap_angle as _wrap
 
-#: Tool-tip height of the final retreat (m), and the highest transfer; the robot is
-#: then entirely above the heightmap's near plane at 0.28 m.
+#: Highest transfer and the retreat after a failure (m); the robot is then entirely
+#: above the heightmap's near plane at 0.28 m.
 TRAVEL_Z = 0.32
 #: Rise (m) of the tool after a release. The robot is hidden from the heightmap camera,
 #: so it need not go up to TRAVEL_Z to be out of view.
