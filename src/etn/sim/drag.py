@@ -22,7 +22,7 @@ from etn.geometry import wrap_angle as _wrap
 from etn.sim import primitives
 
 #: Height (m) of the drag above the grasp, and its speed (m/s); faster drags were seen to
-#: fling the rope's tail (25 of 30 test seeds solved at 0.35 m/s, 30 of 30 at 0.25).
+#: fling the rope's tail (29 of 30 test seeds solved at 0.35 m/s, 30 of 30 at 0.25).
 LIFT, DRAG_SPEED = 0.02, 0.25
 #: A contact holds the held bead up when its normal is this close to vertical (cos).
 SUPPORT_NORMAL_Z = 0.7
