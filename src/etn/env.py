@@ -49,7 +49,8 @@ from etn.tasks.registry import make_task, task_names
 ACTION_KEYS = ("pick", "place")
 #: Highest height a heightmap cell can report (the camera clips at the bounds' top), m.
 MAX_HEIGHT = float(geometry.BOUNDS[2, 1])
-#: Put the bodies at rest to sleep before each motion (``etn.sim.world.World.sleep_resting``).
+#: Put the bodies at rest to sleep once the scene has settled, so before each motion
+#: (``etn.sim.world.World.sleep_resting``; EtnEnv._come_to_rest).
 SLEEP_RESTING = True
 
 
@@ -87,6 +88,7 @@ class EtnEnv(gymnasium.Env):
         #: Identifies the observation renderer (stored with demonstrations).
         self.renderer = RENDERER
         self.world = World(hz=hz, effector=self.task.effector, solver_iterations=self.task.solver_iterations)
+        self._sleeps = SLEEP_RESTING and self.task.effector == "suction"
         self._bounds = geometry.BOUNDS.astype(np.float32)
         rows, cols = geometry.HEIGHTMAP_SHAPE
         self.observation_space = spaces.Dict({
@@ -113,7 +115,7 @@ class EtnEnv(gymnasium.Env):
         self._steps = 0
         self.world.reset()
         self.task.reset(self.world, np.random.default_rng(self._seed))
-        self.world.settle()
+        self._come_to_rest()
         # The oracle has its own stream, derived from the seed, so demos are reproducible.
         self._oracle_rng = np.random.default_rng([self._seed, 1])
         return self._observe(), self._info()
@@ -122,21 +124,13 @@ class EtnEnv(gymnasium.Env):
         if self._last is None:
             raise RuntimeError("call reset() before step()")
         pick, place = parse_action(action)
-        # Resting bodies cost nothing until touched (World.sleep_resting). Only with the
-        # suction cup, a body of its own that wakes what it nears: the gripper's fingers,
-        # links of the fixed-base arm, were seen not to wake a sleeping box (no grasp).
-        sleep = SLEEP_RESTING and self.task.effector == "suction"
-        if sleep:
-            self.world.sleep_resting()
         ok, motion = self._run_primitive(pick, place)
         self._steps += 1
         if ok:
-            self.world.settle()
+            self._come_to_rest()
             reward, details = self.task.reward(self.world)
-            if sleep:  # at rest now: asleep, it costs nothing while a new box settles
-                self.world.sleep_resting()
             if self.task.after_step(self.world):  # the task changed the scene (a new box spawned)
-                self.world.settle()
+                self._come_to_rest()
             details = {"motion": motion, "score": details["score"], "goals_left": details["goals_left"]}
             terminated = self.task.done()
         else:
@@ -168,6 +162,16 @@ class EtnEnv(gymnasium.Env):
             self.world.close()
 
     # ------------------------------------------------------------------ internals
+    def _come_to_rest(self) -> None:
+        """Settle the scene, then put the resting bodies to sleep (World.sleep_resting): asleep,
+        they cost nothing until touched -- through the next motion, or while a box the task
+        has just added settles. Only with the suction cup, a body of its own that wakes what
+        it nears: the gripper's fingers, links of the fixed-base arm, were seen not to wake a
+        sleeping box (no grasp)."""
+        self.world.settle()
+        if self._sleeps:
+            self.world.sleep_resting()
+
     def _run_primitive(self, pick, place) -> tuple[bool, str]:
         """Run the task's primitive: (ok, what happened or why it failed)."""
         from etn.sim import primitives

@@ -247,7 +247,7 @@ class World:
         and PyBullet wakes it (its whole island) as soon as an awake body's bounding box,
         grown by the 2 cm contact threshold, overlaps its own (the arm, the cup, the held
         object, a falling neighbour), so it still reacts to everything that reaches it.
-        ``EtnEnv.step`` calls this before each motion (the scene has just settled), as
+        ``EtnEnv`` calls this whenever its scene has settled (so before each motion), as
         sweeping-piles does for its cubes.
         """
         if self.robot is None:
