@@ -86,3 +86,33 @@ def test_rope_model_uses_ravens_rope_primitive_and_physics(monkeypatch):
         assert env.world.p.getPhysicsEngineParameters()["numSolverIterations"] == 10
     finally:
         env.close()
+
+
+def test_model_moves_under_bullets_default_contact_threshold(monkeypatch):
+    """The modelled motion runs with Bullet's 2 cm contact-breaking threshold (Ravens keeps
+    it); ours (process-wide) is back once the modelled episode is over."""
+    from etn.env import EtnEnv
+    from etn.sim.world import CONTACT_THRESHOLD
+
+    env = EtnEnv("block-insertion")
+    current, during = [None], []
+    original = env.world.p.setPhysicsEngineParameter
+
+    def record(**kw):
+        current[0] = kw.get("contactBreakingThreshold", current[0])
+        return original(**kw)
+
+    real = sim.RavensModel.pick_place
+
+    def spy(self, *args, **kw):
+        during.append(current[0])
+        return real(self, *args, **kw)
+
+    env.world.p.setPhysicsEngineParameter = record
+    monkeypatch.setattr(sim.RavensModel, "pick_place", spy)
+    try:
+        out = sim.ravens_model_episode(env, 1, max_actions=1)
+        assert out["actions"] == 1 and during == [sim.RAVENS_CONTACT_THRESHOLD] == [0.02]
+        assert current[0] == CONTACT_THRESHOLD
+    finally:
+        env.close()

@@ -141,3 +141,34 @@ def test_chaotic_scene_does_not_depend_on_what_the_world_simulated_before():
     finally:
         fresh.close()
         reused.close()
+
+
+def test_contact_threshold_is_set_again_after_another_client_changes_it():
+    """PyBullet's contact-breaking threshold is process-wide (one Bullet global for every
+    client): a reset must set ours again, or a seed's scene would depend on what another
+    world (the Ravens model, which runs under Bullet's 2 cm) last set."""
+    from etn.env import EtnEnv
+    from etn.sim.world import CONTACT_THRESHOLD
+
+    def bead_states(env):
+        p = env.world.p
+        return np.array([sum(p.getBasePositionAndOrientation(b), ()) for b in env.world.rigid_ids])
+
+    env, other = EtnEnv("manipulating-rope"), World(effector=None)
+    try:
+        env.reset(seed=5)
+        ours = bead_states(env)
+        other.p.setPhysicsEngineParameter(contactBreakingThreshold=0.02)
+        env.reset(seed=5)
+        np.testing.assert_array_equal(bead_states(env), ours)
+        # ... and the threshold matters: the same scene under Bullet's default differs.
+        other.p.setPhysicsEngineParameter(contactBreakingThreshold=0.02)
+        original = env.world.p.setPhysicsEngineParameter
+        env.world.p.setPhysicsEngineParameter = lambda **kw: original(
+            **{k: v for k, v in kw.items() if k != "contactBreakingThreshold"})
+        env.reset(seed=5)
+        assert np.abs(bead_states(env) - ours).max() > 1e-6
+        assert CONTACT_THRESHOLD < 0.02
+    finally:
+        env.close()
+        other.close()

@@ -49,6 +49,8 @@ Ravens' ``environment.py`` / ``tasks/primitives.py``, a modelled episode is:
   becomes a bound of 5 s of simulated time (2400 steps). Pushes (sweeping-piles) follow
   Ravens' ``push`` instead (``RavensModel.push``): ``movep`` to 0.31 m above the start,
   down, one ``movep`` at speed 0.003 per 1 cm of the push, up to 0.31 m, with our spatula.
+  The motion runs under PyBullet's defaults, which Ravens keeps: 50 solver iterations
+  and a 2 cm contact-breaking threshold (ours are smaller, ``etn.sim.world``).
 * ``ravens_model_episode_s`` = the measured time of all the episode's observations
   + the measured wall time of its emulated motion (IK, Python control loop and
   physics). The model leaves out costs Ravens also has, so it *understates* Ravens'
@@ -78,6 +80,7 @@ from typing import Callable
 import numpy as np
 
 from etn.data.demos import DEFAULT_ENV_FACTORY, SUCCESS_THRESHOLD, format_summary, resolve_factory, run_episode
+from etn.sim.world import CONTACT_THRESHOLD
 
 __all__ = ["run", "print_result", "format_summary", "RavensModel", "ravens_model_episode"]
 
@@ -101,8 +104,9 @@ RAVENS_DELTA = 0.001
 #: Ravens' ``PickPlace(height, speed)`` per task primitive where it is not the default
 #: (manipulating-rope: ``PickPlace(height=0.02, speed=0.001)``, our ``pick_drag``).
 RAVENS_PICK_PLACE_ARGS = {"etn.sim.drag:pick_drag": (0.02, 0.001)}
-#: PyBullet's default solver iterations, which Ravens keeps.
+#: PyBullet's default solver iterations and contact-breaking threshold (m), which Ravens keeps.
 RAVENS_SOLVER_ITERATIONS = 50
+RAVENS_CONTACT_THRESHOLD = 0.02
 #: Ravens' 5 s movej timeout, as simulated steps at 480 Hz.
 RAVENS_MOVEJ_STEPS = 2400
 #: Bound on the number of 1 mm descent moves (1 m).
@@ -449,7 +453,8 @@ def ravens_model_episode(env, seed: int, max_actions: int | None = None) -> dict
     oracle (not timed) picks the actions, at most ``max_actions`` of them (``run`` passes
     the number our episode took, so that an episode the model's motion fails -- as the
     rope's does -- is not charged more actions than ours). The physics runs with Ravens'
-    settings (PyBullet's default 50 solver iterations) whatever the task declares.
+    settings (PyBullet's default 50 solver iterations and 2 cm contact-breaking threshold)
+    whatever the task and our world declare.
     Returns ``episode_s`` (observations + motion), ``observations``, ``observations_s``,
     ``motion_s``, ``sim_steps``, ``ik_calls``, ``actions``, ``total_reward``, and apart ``oracle_renders`` (how many the scene and
     the actions cost Ravens) and ``oracle_render_s`` (one of them, timed).
@@ -457,12 +462,13 @@ def ravens_model_episode(env, seed: int, max_actions: int | None = None) -> dict
     inner = getattr(env, "unwrapped", env)
     inner.reset(seed=int(seed))
     world, task = inner.world, inner.task
-    world.p.setPhysicsEngineParameter(numSolverIterations=RAVENS_SOLVER_ITERATIONS)
+    world.p.setPhysicsEngineParameter(numSolverIterations=RAVENS_SOLVER_ITERATIONS,
+                                      contactBreakingThreshold=RAVENS_CONTACT_THRESHOLD)
     try:
         return _model_episode(inner, world, task, max_actions)
-    finally:  # the world's own setting again, for its next reset's scene
+    finally:  # the world's own settings again (the threshold is process-wide: our episodes')
         own = world.solver_iterations or RAVENS_SOLVER_ITERATIONS
-        world.p.setPhysicsEngineParameter(numSolverIterations=own)
+        world.p.setPhysicsEngineParameter(numSolverIterations=own, contactBreakingThreshold=CONTACT_THRESHOLD)
 
 
 def _model_episode(inner, world, task, max_actions) -> dict:

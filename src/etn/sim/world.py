@@ -29,6 +29,17 @@ TABLE_RGBA = (0.2, 0.2, 0.2, 1.0)
 REST_SPEED = 0.005
 #: :meth:`World.sleep_resting` puts rigid bodies slower than this (m/s, rad/s) to sleep.
 SLEEP_SPEED, SLEEP_SPIN = 0.005, 0.5
+#: PyBullet's contact-breaking threshold (m): Bullet grows the bounding boxes of bodies by it
+#: for the broad phase (and scales each contact manifold's breaking distance by it). Bullet's default,
+#: 0.02, is twice the edge of a sweeping-piles cube, so in a heap every cube is paired with
+#: a dozen neighbours; at 5 mm a step of an awake 50-cube heap costs 0.33 ms instead of
+#: 0.60 (same contacts), and an oracle episode 25-40% less on the cluttered tasks
+#: (sweeping-piles, assembling-kits, palletizing-boxes) with the same oracle success.
+#: 5 mm is more than the 2 mm a body at 1 m/s moves per 480 Hz step; 2 mm already let
+#: heaps of cubes jitter without settling. It is a process-wide Bullet global, not a
+#: per-client setting: every reset sets it again (and ``etn.bench.sim``'s Ravens model,
+#: which runs under Bullet's default, restores it).
+CONTACT_THRESHOLD = 0.005
 
 
 #: Effector name (a task's ``effector``) -> "module:Class" of its
@@ -100,6 +111,8 @@ class World:
         rebuilt from scratch anyway, which bounds the memory (it cannot change an
         episode, as a fresh world plays it identically).
         """
+        # Process-wide in Bullet (see CONTACT_THRESHOLD): set on every reset, soft or full.
+        self.p.setPhysicsEngineParameter(contactBreakingThreshold=CONTACT_THRESHOLD)
         if self.robot is not None and self.effector is not None and self._soft_resets < self.REBUILD_EVERY:
             self._soft_resets += 1
             self._clear_scene()
@@ -112,7 +125,7 @@ class World:
         p.setTimeStep(1.0 / self.hz)
         # Sorted overlapping pairs: without this the solver's order (and so a chaotic
         # scene such as the rope's collapse) depends on what the world simulated before.
-        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, contactBreakingThreshold=CONTACT_THRESHOLD)
         if self.solver_iterations is not None:
             p.setPhysicsEngineParameter(numSolverIterations=self.solver_iterations)
         self._kinds = {}
