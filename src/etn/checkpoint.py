@@ -105,19 +105,11 @@ def read_metadata(path: str | Path) -> dict:
 
 def read_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], dict]:
     """(tensors, metadata) of a checkpoint, or CheckpointError naming the file."""
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"checkpoint not found: {path}")
+    meta = read_metadata(path)  # checks the file and its format first
     try:
         tensors = load_file(str(path))
-        from safetensors import safe_open
-
-        with safe_open(str(path), framework="pt") as f:
-            meta = f.metadata() or {}
     except (SafetensorError, OSError, ValueError) as err:
         raise CheckpointError(f"{path} is not a readable checkpoint: {err}") from err
-    if meta.get("format") != "etn-checkpoint-1":
-        raise CheckpointError(f"{path} is not an etn checkpoint (format={meta.get('format')!r})")
     return tensors, meta
 
 

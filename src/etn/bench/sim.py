@@ -273,17 +273,25 @@ class RavensModel:
         self._scenery = [plane, workspace]
         self.world.camera_hidden_ids.extend(self._scenery)
 
+    def _matrices(self, position, euler, focal: float, zrange):
+        """Ravens' view and projection matrices of a camera at ``position`` (m) with Euler
+        angles ``euler`` (its z axis looks, its -y axis is up), focal length ``focal`` (px)."""
+        pb = self.pb
+        height, width = RAVENS_IMAGE_SIZE
+        rotm = np.float32(pb.getMatrixFromQuaternion(pb.getQuaternionFromEuler(euler))).reshape(3, 3)
+        lookdir = (rotm @ np.float32([0, 0, 1]).reshape(3, 1)).reshape(-1)
+        updir = (rotm @ np.float32([0, -1, 0]).reshape(3, 1)).reshape(-1)
+        position = np.asarray(position)
+        viewm = pb.computeViewMatrix(position, position + lookdir, updir)
+        fovh = 180 * np.arctan((height / 2) / focal) * 2 / np.pi
+        projm = pb.computeProjectionMatrixFOV(fovh, width / height, zrange[0], zrange[1])
+        return viewm, projm
+
     def render_camera(self, position, euler):
         """One of Ravens' ``render_camera`` calls: colour (H, W, 3) uint8, depth (H, W) m, segmentation."""
         pb, cid = self.pb, self.cid
         (height, width), (znear, zfar) = RAVENS_IMAGE_SIZE, RAVENS_ZRANGE
-        rotm = np.float32(pb.getMatrixFromQuaternion(pb.getQuaternionFromEuler(euler))).reshape(3, 3)
-        lookdir = (rotm @ np.float32([0, 0, 1]).reshape(3, 1)).reshape(-1)
-        updir = (rotm @ np.float32([0, -1, 0]).reshape(3, 1)).reshape(-1)
-        lookat = np.asarray(position) + lookdir
-        viewm = pb.computeViewMatrix(position, lookat, updir)
-        fovh = 180 * np.arctan((height / 2) / RAVENS_FOCAL) * 2 / np.pi
-        projm = pb.computeProjectionMatrixFOV(fovh, width / height, znear, zfar)
+        viewm, projm = self._matrices(position, euler, RAVENS_FOCAL, RAVENS_ZRANGE)
         _, _, color, depth, segm = pb.getCameraImage(
             width=width, height=height, viewMatrix=viewm, projectionMatrix=projm, shadow=1,
             flags=pb.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX, renderer=pb.ER_TINY_RENDERER,
@@ -298,15 +306,9 @@ class RavensModel:
     def render_oracle(self) -> float:
         """Seconds of one render of Ravens' oracle camera (``get_true_image``)."""
         pb, cid = self.pb, self.cid
-        (height, width), (znear, zfar) = RAVENS_IMAGE_SIZE, RAVENS_ORACLE_ZRANGE
+        height, width = RAVENS_IMAGE_SIZE
         t0 = time.perf_counter()
-        rotm = np.float32(pb.getMatrixFromQuaternion(pb.getQuaternionFromEuler(RAVENS_ORACLE[1]))).reshape(3, 3)
-        lookdir = (rotm @ np.float32([0, 0, 1]).reshape(3, 1)).reshape(-1)
-        updir = (rotm @ np.float32([0, -1, 0]).reshape(3, 1)).reshape(-1)
-        position = np.asarray(RAVENS_ORACLE[0])
-        viewm = pb.computeViewMatrix(position, position + lookdir, updir)
-        fovh = 180 * np.arctan((height / 2) / RAVENS_ORACLE_FOCAL) * 2 / np.pi
-        projm = pb.computeProjectionMatrixFOV(fovh, width / height, znear, zfar)
+        viewm, projm = self._matrices(RAVENS_ORACLE[0], RAVENS_ORACLE[1], RAVENS_ORACLE_FOCAL, RAVENS_ORACLE_ZRANGE)
         _, _, color, depth, segm = pb.getCameraImage(
             width=width, height=height, viewMatrix=viewm, projectionMatrix=projm, shadow=1,
             flags=pb.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX, renderer=pb.ER_TINY_RENDERER,

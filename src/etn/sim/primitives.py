@@ -225,18 +225,22 @@ def _carry(world, pick_xy, pick_yaw: float, place_xy, place_yaw: float, floor: f
 def _column_top(world, xy, reach: float) -> float:
     """Highest top (m) of the bounding boxes within ``reach`` of the vertical line at ``xy``
     (robot, cup, held object and ground excluded); 0 if there are none."""
-    p = world.p
-    skip = _ignored(world) | {world.ground_id}
     top = 0.0
-    for i in range(p.getNumBodies()):
-        body = p.getBodyUniqueId(i)
-        if body in skip:
-            continue
-        lo, hi = p.getAABB(body)
+    for lo, hi in _scene_boxes(world):
         if (hi[2] > top and lo[0] - reach <= xy[0] <= hi[0] + reach
                 and lo[1] - reach <= xy[1] <= hi[1] + reach):
             top = hi[2]
     return float(top)
+
+
+def _scene_boxes(world):
+    """(lo, hi) bounding box of every body but the robot, cup, held object and ground."""
+    p = world.p
+    skip = _ignored(world) | {world.ground_id}
+    for i in range(p.getNumBodies()):
+        body = p.getBodyUniqueId(i)
+        if body not in skip:
+            yield p.getAABB(body)
 
 
 def _column_path(start, start_yaw: float, xy, yaw: float, travel: float, low: float, bottom: float):
@@ -391,15 +395,9 @@ def _travel_height(world, a_xy, b_xy, reach: float, hang: float, lowest: float) 
     reaching ``reach`` m around the tool axis clears, by CLEARANCE + BLEND, the bounding
     boxes of all bodies within ``reach`` of the segment a -> b; at least ``lowest``, at most
     TRAVEL_Z."""
-    p = world.p
-    skip = _ignored(world) | {world.ground_id}
     a, b = np.asarray(a_xy, dtype=np.float64), np.asarray(b_xy, dtype=np.float64)
     top = 0.0
-    for i in range(p.getNumBodies()):
-        body = p.getBodyUniqueId(i)
-        if body in skip:
-            continue
-        lo, hi = p.getAABB(body)
+    for lo, hi in _scene_boxes(world):
         if hi[2] > top and _segment_hits_box(a, b, np.asarray(lo[:2]) - reach, np.asarray(hi[:2]) + reach):
             top = hi[2]
     return float(min(TRAVEL_Z, max(lowest, top + hang + CLEARANCE + BLEND)))
