@@ -116,3 +116,19 @@ def test_model_moves_under_bullets_default_contact_threshold(monkeypatch):
         assert current[0] == CONTACT_THRESHOLD
     finally:
         env.close()
+
+
+def test_spatula_world_keeps_its_solver_iterations_after_a_modelled_episode():
+    """sweeping-piles: the model runs at PyBullet's 50 iterations, then the world's own
+    (the spatula's 10) are back for the scenes that follow."""
+    from etn.env import EtnEnv
+    from etn.sim.spatula import Spatula
+
+    env = EtnEnv("sweeping-piles")
+    try:
+        assert env.world.p.getPhysicsEngineParameters()["numSolverIterations"] == Spatula.SOLVER_ITERATIONS == 10
+        out = sim.ravens_model_episode(env, 1, max_actions=1)
+        assert out["actions"] == 1
+        assert env.world.p.getPhysicsEngineParameters()["numSolverIterations"] == 10
+    finally:
+        env.close()

@@ -80,7 +80,6 @@ from typing import Callable
 import numpy as np
 
 from etn.data.demos import DEFAULT_ENV_FACTORY, SUCCESS_THRESHOLD, format_summary, resolve_factory, run_episode
-from etn.sim.world import CONTACT_THRESHOLD
 
 __all__ = ["run", "print_result", "format_summary", "RavensModel", "ravens_model_episode"]
 
@@ -458,8 +457,9 @@ def ravens_model_episode(env, seed: int, max_actions: int | None = None) -> dict
     settings (PyBullet's default 50 solver iterations and 2 cm contact-breaking threshold)
     whatever the task and our world declare.
     Returns ``episode_s`` (observations + motion), ``observations``, ``observations_s``,
-    ``motion_s``, ``sim_steps``, ``ik_calls``, ``actions``, ``total_reward``, and apart ``oracle_renders`` (how many the scene and
-    the actions cost Ravens) and ``oracle_render_s`` (one of them, timed).
+    ``motion_s``, ``sim_steps``, ``ik_calls``, ``actions``, ``total_reward``, and apart
+    ``oracle_renders`` (how many the scene and the actions cost Ravens) and
+    ``oracle_render_s`` (one of them, timed).
     """
     inner = getattr(env, "unwrapped", env)
     inner.reset(seed=int(seed))
@@ -469,8 +469,7 @@ def ravens_model_episode(env, seed: int, max_actions: int | None = None) -> dict
     try:
         return _model_episode(inner, world, task, max_actions)
     finally:  # the world's own settings again (the threshold is process-wide: our episodes')
-        own = world.solver_iterations or RAVENS_SOLVER_ITERATIONS
-        world.p.setPhysicsEngineParameter(numSolverIterations=own, contactBreakingThreshold=CONTACT_THRESHOLD)
+        world.apply_physics()
 
 
 def _model_episode(inner, world, task, max_actions) -> dict:

@@ -53,8 +53,8 @@ def pick_drag(world, pick, place) -> tuple[bool, str]:
         return False, reason
 
     def rise(xy, yaw) -> tuple[bool, str]:
-        tip = robot.tip_pose()[0]
-        return robot.move_tip((xy[0], xy[1], float(tip[2]) + RETREAT), yaw, max_steps=MOVE_BUDGET)
+        height = primitives._retreat_height(robot, RETREAT)
+        return robot.move_tip((xy[0], xy[1], height), yaw, max_steps=MOVE_BUDGET)
 
     ok, reason = primitives._approach(world, (px, py), pick_yaw)
     if not ok:

@@ -129,10 +129,10 @@ def pick_place(world, pick, place) -> tuple[bool, str]:
     return True, "placed"
 
 
-def _retreat_height(robot) -> float:
-    """Where the tool rises to after a release: ``RETREAT`` above where it let go (at most
+def _retreat_height(robot, rise: float = RETREAT) -> float:
+    """Where the tool rises to after a release: ``rise`` above where it let go (at most
     ``TRAVEL_Z``); the next approach flies from there at the height the scene needs."""
-    return float(min(TRAVEL_Z, robot.tip_pose()[0][2] + RETREAT))
+    return float(min(TRAVEL_Z, robot.tip_pose()[0][2] + rise))
 
 
 def _approach(world, xy, yaw: float) -> tuple[bool, str]:

@@ -24,8 +24,9 @@ cubes stop with the blade instead of sliding on; then straight up to ``TRAVEL_Z`
 Unlike the pick-and-place, a push ends low (``TRAVEL_Z`` = 8 cm, not 0.32 m): the
 heightmap camera does not see the robot anyway, and the next push starts near the
 table. It is high enough that the blade's bounding box (which PyBullet grows by its
-2 cm contact threshold) clears those of cubes up to two layers high, so cubes asleep
-stay asleep while the tool waits or flies over them (see ``etn.tasks.sweeping_piles``).
+contact threshold, ``etn.sim.world.CONTACT_THRESHOLD``) clears those of cubes up to
+two layers high, so cubes asleep stay asleep while the tool waits or flies over them
+(see ``etn.tasks.sweeping_piles``).
 
 Both ends are checked for reach before moving (points in the workspace need no check:
 the robot reaches all of it); every motion has a step budget. An unreachable push, a

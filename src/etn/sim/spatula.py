@@ -39,15 +39,14 @@ class Spatula(MountedTool):
     MASS = 0.05
     #: Friction of the blade (low, so that cubes slide along it rather than roll over it).
     FRICTION = 0.3
-    #: Constraint-solver iterations of a world with the spatula (PyBullet's default is 50).
+    #: Constraint-solver iterations of a world with the spatula (PyBullet's default is 50;
+    #: the world applies it, ``etn.sim.world.World.apply_physics``).
     #: The spatula pushes piles of many small cubes, whose contacts make up most of a
     #: step's cost; 10 iterations keep heaps of 1 g cubes stable at a fifth of it.
     SOLVER_ITERATIONS = 10
 
     def __init__(self, world, robot):
         super().__init__(world, robot)
-        p = self.p
-        p.setPhysicsEngineParameter(numSolverIterations=self.SOLVER_ITERATIONS)
         half = (self.THICKNESS / 2, self.WIDTH / 2, self.HEIGHT / 2)
         self.blade = make_body(world, [Box(half)], (0, 0, 1.0), mass=self.MASS,
                                color=(0.75, 0.75, 0.8, 1.0), kind="fixed", friction=self.FRICTION)

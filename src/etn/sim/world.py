@@ -40,6 +40,8 @@ SLEEP_SPEED, SLEEP_SPIN = 0.005, 0.5
 #: per-client setting: every reset sets it again (and ``etn.bench.sim``'s Ravens model,
 #: which runs under Bullet's default, restores it).
 CONTACT_THRESHOLD = 0.005
+#: PyBullet's default constraint-solver iterations per step.
+DEFAULT_SOLVER_ITERATIONS = 50
 
 
 #: Effector name (a task's ``effector``) -> "module:Class" of its
@@ -60,8 +62,9 @@ class World:
         hz: simulation rate; one :meth:`step` advances 1/hz seconds.
         effector: ``"suction"`` for a Panda with a suction cup, or ``None``
             for a scene-only world without a robot (handy for fast scene tests).
-        solver_iterations: PyBullet's constraint-solver iterations per step (None:
-            PyBullet's default, 50); a task may declare fewer (see ``Task.solver_iterations``).
+        solver_iterations: PyBullet's constraint-solver iterations per step (None: the
+            effector's ``SOLVER_ITERATIONS`` if it declares one, else PyBullet's default,
+            50); a task may declare fewer (see ``Task.solver_iterations``).
 
     Attributes:
         p: the world's own bullet client (use it instead of ``pybullet``).
@@ -83,6 +86,10 @@ class World:
         self.hz = int(hz)
         self.solver_iterations = None if solver_iterations is None else int(solver_iterations)
         self.effector_name = effector
+        self._effector_class = None
+        if effector is not None:
+            module, _, cls = EFFECTORS[effector].partition(":")
+            self._effector_class = getattr(importlib.import_module(module), cls)
         self.p = quiet_client()
         self.p.setAdditionalSearchPath(pybullet_data.getDataPath())
         self.robot = None
@@ -111,10 +118,9 @@ class World:
         rebuilt from scratch anyway, which bounds the memory (it cannot change an
         episode, as a fresh world plays it identically).
         """
-        # Process-wide in Bullet (see CONTACT_THRESHOLD): set on every reset, soft or full.
-        self.p.setPhysicsEngineParameter(contactBreakingThreshold=CONTACT_THRESHOLD)
         if self.robot is not None and self.effector is not None and self._soft_resets < self.REBUILD_EVERY:
             self._soft_resets += 1
+            self.apply_physics()  # the contact threshold is process-wide: set it again
             self._clear_scene()
             return
         self._soft_resets = 0
@@ -123,11 +129,7 @@ class World:
         p.resetSimulation()
         p.setGravity(0.0, 0.0, -9.8)
         p.setTimeStep(1.0 / self.hz)
-        # Sorted overlapping pairs: without this the solver's order (and so a chaotic
-        # scene such as the rope's collapse) depends on what the world simulated before.
-        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, contactBreakingThreshold=CONTACT_THRESHOLD)
-        if self.solver_iterations is not None:
-            p.setPhysicsEngineParameter(numSolverIterations=self.solver_iterations)
+        self.apply_physics()
         self._kinds = {}
         self.camera_hidden_ids = []
         self.steps = 0
@@ -140,14 +142,23 @@ class World:
 
             self.robot = Panda(self, kinematics=self._kinematics)
             self._kinematics = self.robot.kin
-            module, _, cls = EFFECTORS[self.effector_name].partition(":")
-            effector_class = getattr(importlib.import_module(module), cls)
-            self.effector = effector_class(self, self.robot)  # sets robot.tool_length
+            self.effector = self._effector_class(self, self.robot)  # sets robot.tool_length
             if not self.robot.go_home():
                 raise RuntimeError("the robot could not reach its home pose")
             self.effector.snap()
         self._keep_bodies = {self.ground_id, *self._infrastructure()}
         self._keep_constraints = set(self._infrastructure_constraints())
+
+    def apply_physics(self) -> None:
+        """Set this world's engine parameters: its solver iterations (see the constructor),
+        sorted overlapping pairs (without them the solver's order, and so a chaotic scene
+        such as the rope's collapse, depends on what the world simulated before) and the
+        process-wide ``CONTACT_THRESHOLD``. :meth:`reset` calls it; so does whoever changed
+        them for a while (``etn.bench.sim``'s Ravens model runs under PyBullet's defaults)."""
+        iterations = (self.solver_iterations or getattr(self._effector_class, "SOLVER_ITERATIONS", None)
+                      or DEFAULT_SOLVER_ITERATIONS)
+        self.p.setPhysicsEngineParameter(numSolverIterations=iterations, deterministicOverlappingPairs=1,
+                                         contactBreakingThreshold=CONTACT_THRESHOLD)
 
     def _infrastructure(self) -> list[int]:
         if self.robot is None:
@@ -258,7 +269,7 @@ class World:
         step's cost -- PyBullet solves their hundreds of contact points every step, 50
         iterations each, while they do not move. A sleeping body costs next to nothing
         and PyBullet wakes it (its whole island) as soon as an awake body's bounding box,
-        grown by the 2 cm contact threshold, overlaps its own (the arm, the cup, the held
+        grown by the contact threshold (``CONTACT_THRESHOLD``), overlaps its own (the arm, the cup, the held
         object, a falling neighbour), so it still reacts to everything that reaches it.
         ``EtnEnv`` calls this whenever its scene has settled (so before each motion), as
         sweeping-piles does for its cubes.

@@ -13,11 +13,12 @@ is the share of cube centres inside the zone; the episode is done when all 50 ar
 Physics cost: 50 cubes are most of a step's cost, so they are simulated cheaply: box
 collision shapes, maximal coordinates, sleeping enabled, and they start asleep (they
 lie exactly at rest). A sleeping cube costs next to nothing and wakes when something
-comes near; since PyBullet joins bodies whose bounding boxes (grown by its 2 cm contact
-threshold) overlap into one island, a pile or a heap wakes as a whole. After every
-action (``after_step``), once the scene has settled, the cubes at rest are put back to
-sleep, so the tool's flight to the next push is cheap. (The spatula also lowers the
-solver's iterations of its world, see ``etn.sim.spatula``.)
+comes near; since PyBullet joins bodies whose bounding boxes (grown by its contact
+threshold, ``etn.sim.world.CONTACT_THRESHOLD``) overlap into one island, a pile or a
+heap wakes as a whole. After every action (``after_step``), once the scene has
+settled, the cubes at rest are put back to sleep, so the tool's flight to the next push
+is cheap. (The spatula also declares fewer solver iterations for its world, see
+``etn.sim.spatula``.)
 
 Oracle (ours, not Ravens'): every push runs from behind a cube outside the zone towards
 a point of the zone near its centre and sweeps a band as wide as the blade. The blade
