@@ -11,6 +11,8 @@ from typing import Optional
 
 import typer
 
+from etn.config import DEFAULT_LR
+
 app = typer.Typer(
     help="Equivariant Transporter Networks: learn pick-and-place from a few demonstrations.",
     no_args_is_help=True,
@@ -97,7 +99,7 @@ def train(
     demos: int = typer.Option(1, min=1, help="use the first N episodes of --data"),
     steps: int = typer.Option(1000, min=1, help="SGD steps in total"),
     batch_size: int = typer.Option(1, min=1, help="samples per SGD step (the paper uses 1)"),
-    lr: float = typer.Option(1e-4, help="Adam learning rate (paper: 1e-4)"),
+    lr: float = typer.Option(DEFAULT_LR, help="Adam learning rate (paper: 1e-4; see docs/CONVERGENCE.md)"),
     size: str = typer.Option("lite", help="network size: lite (CPU) or default (paper)"),
     eval_every: int = typer.Option(0, min=0,
                                    help="evaluate on validation seeds (odd, from 10001) every K steps (0: never)"),
@@ -244,6 +246,46 @@ def bench_learn(
         _fail(str(err))
     _emit(command="bench-learn", cells=len(cells),
           **{f"{c.task}/{c.agent}/{c.demos}": round(100 * c.test_reward, 1) for c in cells})
+
+
+@bench_app.command("converge")
+def bench_converge(
+    tasks: str = typer.Option("block-insertion", help="comma-separated tasks"),
+    demos: str = typer.Option("1", help="comma-separated numbers of demonstrations"),
+    agents: str = typer.Option("equivariant,transporter", help="comma-separated agents"),
+    steps: str = typer.Option("10,20,50,100,200", help="comma-separated SGD steps to evaluate at"),
+    seeds: str = typer.Option("0,1,2", help="comma-separated training seeds"),
+    test_episodes: int = typer.Option(100, min=1, help="unseen test episodes per checkpoint"),
+    size: str = typer.Option("lite", help="network size"),
+    lr: float = typer.Option(DEFAULT_LR, help="Adam learning rate"),
+    root: Path = typer.Option(Path("bench-converge"), help="folder for demos and runs"),
+    plot: Optional[Path] = typer.Option(None, help="write the figure (PNG) here"),
+    device: str = typer.Option("auto"),
+    workers: int = typer.Option(1, min=1, help="processes for demo generation"),
+) -> None:
+    """Success vs SGD steps, agents side by side, mean over training seeds (the paper's convergence figure)."""
+    from etn.bench import converge
+
+    try:
+        points = converge.run(
+            tasks.split(","), _ints(demos, "demos"), agents.split(","), _ints(steps, "steps"),
+            _ints(seeds, "seeds"), test_episodes=test_episodes, root=root, size=size, lr=lr, device=device,
+            workers=workers,
+        )
+        if plot is not None:
+            converge.plot(points, plot)
+    except ValueError as err:
+        _fail(str(err))
+    summary = converge.summarize(points)
+    _emit(command="bench-converge", points=len(points),
+          **{f"{t}/{a}/{n}@{s}": round(100 * v[0], 1) for (t, n, a), by in summary.items() for s, v in by.items()})
+
+
+def _ints(text: str, name: str) -> list[int]:
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        _fail(f"--{name} must be comma-separated integers, got {text!r}")
 
 
 @app.command()

@@ -8,6 +8,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 
+#: Adam's learning rate for every agent. The paper (and Ravens) use 1e-4; on block-insertion
+#: with 1 demo (lite, docs/CONVERGENCE.md) 1e-3 reached 100% of the test seeds after 10 SGD
+#: steps where 1e-4 had 0% (3e-4: 70%), and the Transporter baseline trains at the same rate.
+DEFAULT_LR = 1e-3
+
+
 @dataclass
 class TrainConfig:
     """Everything that defines a training run.
@@ -24,7 +30,7 @@ class TrainConfig:
     demos: int = 1
     steps: int = 1000
     batch_size: int = 1
-    lr: float = 1e-4
+    lr: float = DEFAULT_LR
     augment: bool = True
     seed: int = 0
     device: str = "auto"

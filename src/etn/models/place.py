@@ -29,11 +29,16 @@ class EquivariantPlace(nn.Module):
       c   = crop_around(obs, pick_uv, r)             (B, 4, S, S), centred on the pick pixel
       phi(pad(obs, r))                               (B, k, H+2r, W+2r)
       Psi = lift(disk * psi(c), R)                   (B, R, k, S, S), rotations +2*pi*i/R
-      logits = correlate(phi, Psi) / (k * S^2)       (B, R, H, W) -- valid correlation of a
+      logits = correlate(phi, Psi) / sqrt(k * S^2)   (B, R, H, W) -- valid correlation of a
                (H+2r)-map with an S-kernel has exactly H rows, kernel centre over pixel u.
-    Dividing by the number of summed products (k*S^2 = 12,675 by default) keeps the initial
-    logits O(1): the features are spatially smooth, so the raw sum grows like k*S^2, not its
-    square root (1/sqrt gave logits of std ~30 and an initial loss ~80 vs ln(36*H*W) = 14.4).
+    The 1/sqrt(k*S^2) scale (k*S^2 = 12,675 summed products by default; as in scaled
+    dot-product attention, and as ``TransporterPlace``) sets the softmax temperature. The
+    initial logits are not uniform (std ~30, initial loss ~100-150 against ln(36*H*W) = 14.4),
+    and that is what makes the place learn in a few steps: with a sharp softmax the loss
+    pushes down the competing peaks (the neighbouring rotations, look-alike places), with a
+    flat one it only lifts the target against the mean. Measured on block-insertion, 1 demo,
+    lite, lr 1e-4, success at step 20 (docs/CONVERGENCE.md): 1/(k*S^2) 0%, no scale (initial
+    loss ~15,000) 55%, 1/sqrt(k*S^2) 90%.
 
     Symmetry (tested): with T_g = rot90 and shifts m1, m2 = R * g1 / (2 pi), R * g2 / (2 pi),
       place_logits_from_crop(T_g2 o, T_g1 c) = roll(T_g2 place_logits_from_crop(o, c), m2 - m1, dim=1).
@@ -49,7 +54,7 @@ class EquivariantPlace(nn.Module):
         self.phi = EquivariantUNet(c.group_order, 4, c.place_channels, c.unet_widths, c.kernel_size)
         self.psi = EquivariantUNet(c.group_order, 4, c.place_channels, c.unet_widths, c.kernel_size)
         side = 2 * self.radius + 1
-        self.scale = 1.0 / (c.place_channels * side * side)
+        self.scale = 1.0 / math.sqrt(c.place_channels * side * side)
         # Psi's support must not depend on the rotation: rotating a square kernel cuts its
         # corners at some angles and not at others, and the net then learns the demo's
         # angle only modulo 90 degrees from that artefact. A disk is the same at every angle.

@@ -1,0 +1,204 @@
+"""Convergence benchmark: success vs SGD steps (the paper's "faster convergence" figure).
+
+For every task, number of demonstrations, agent and training seed, one run is
+trained up to the largest step of ``steps``, stopping at each listed step to
+write a checkpoint (``etn train``'s resume is bit-exact, so stopping changes
+nothing), and each of those checkpoints is evaluated on the same unseen test
+seeds (1, 3, 5, ...). No checkpoint is chosen, so nothing peeks at the test set:
+the curve is the score *at* step k. Reported: mean and standard deviation over
+the training seeds per step, and the training time to reach each step.
+
+Finished points are kept in the run folder (``bench-converge.json``), so the
+command can be re-run to extend a grid or to print it again without training.
+This is a benchmark, not a test: a full grid takes hours on the CPU.
+
+Layout under ``root``::
+
+    data/TASK-train/                     the demonstrations (generated if missing)
+    runs/TASK-AGENT-Ndemos-sSEED/        one training run per (task, demos, agent, seed)
+        bench-converge.json              {step: {"reward", "solved", "episodes", "train_seconds"}}
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from etn.config import DEFAULT_LR, TrainConfig
+from etn.io import atomic_write_text
+
+POINTS_FILE = "bench-converge.json"
+
+
+@dataclass(frozen=True)
+class ConvergePoint:
+    """The test score of one run's checkpoint at one SGD step."""
+
+    task: str
+    demos: int
+    agent: str
+    seed: int
+    step: int
+    reward: float  # mean total reward over the test episodes, in [0, 1]
+    solved: float  # share of solved test episodes
+    episodes: int
+    train_seconds: float  # training wall time from step 0 to this step
+
+
+def _load_points(run: Path) -> dict:
+    try:
+        return json.loads((run / POINTS_FILE).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def run_dir(root: Path, task: str, agent: str, demos: int, seed: int) -> Path:
+    return root / "runs" / f"{task}-{agent}-{demos}demos-s{seed}"
+
+
+def run(
+    tasks: list[str],
+    demos: list[int],
+    agents: list[str],
+    steps: list[int],
+    seeds: list[int],
+    test_episodes: int = 100,
+    root: str | Path = "bench-converge",
+    size: str = "lite",
+    lr: float = DEFAULT_LR,
+    batch_size: int = 1,
+    device: str = "auto",
+    workers: int = 1,
+    progress: bool = True,
+) -> list[ConvergePoint]:
+    """Train and evaluate the grid; returns every point (cached ones included)."""
+    from etn.bench.learn import ensure_demos
+    from etn.evaluate import evaluate_agent
+    from etn.policy import load_agent
+    from etn.train import train
+
+    steps = sorted(set(steps))
+    if not steps or steps[0] < 1:
+        raise ValueError(f"steps must be positive SGD step counts, got {steps}")
+    root = Path(root)
+    points: list[ConvergePoint] = []
+    for task in tasks:
+        data = ensure_demos(task, max(demos), root / "data", workers=workers)
+        for n in demos:
+            for agent in agents:
+                for seed in seeds:
+                    out = run_dir(root, task, agent, n, seed)
+                    stored = _load_points(out)
+                    for step in steps:
+                        key = str(step)
+                        rec = stored.get(key)
+                        if rec is None or rec.get("episodes") != test_episodes:
+                            config = TrainConfig(
+                                task=task, data=str(data), out=str(out), agent=agent, size=size, demos=n,
+                                steps=step, batch_size=batch_size, lr=lr, seed=seed, device=device,
+                                save_every=step,
+                            )
+                            if rec is not None:  # re-evaluated with another number of episodes
+                                elapsed = float(rec["train_seconds"])
+                            else:
+                                summary = train(config, progress=progress)
+                                # training time from step 0: this call's loop plus the earlier points'
+                                elapsed = _previous_seconds(stored, step) + summary["seconds"]
+                            net, coder, _, ckpt_step = load_agent(out, str(step), device)
+                            if ckpt_step != step:
+                                raise RuntimeError(f"{out}: checkpoint for step {step} says {ckpt_step}")
+                            net.eval()
+                            test = evaluate_agent(net, coder, task, test_episodes,
+                                                  next(net.parameters()).device.type, progress=progress)
+                            rec = {"reward": test["mean_reward"], "solved": test["solved"],
+                                   "episodes": test_episodes, "train_seconds": elapsed}
+                            stored[key] = rec
+                            atomic_write_text(out / POINTS_FILE, json.dumps(stored, indent=1, sort_keys=True))
+                        points.append(ConvergePoint(task, n, agent, seed, step, float(rec["reward"]),
+                                                    float(rec["solved"]), int(rec["episodes"]),
+                                                    float(rec["train_seconds"])))
+                    print_table(points)
+    return points
+
+
+def _previous_seconds(stored: dict, step: int) -> float:
+    earlier = [int(k) for k in stored if int(k) < step]
+    return float(stored[str(max(earlier))]["train_seconds"]) if earlier else 0.0
+
+
+def summarize(points: list[ConvergePoint]) -> dict:
+    """{(task, demos, agent): {step: (mean, std, n_seeds, mean train seconds)}} (rewards in [0, 1])."""
+    groups: dict = {}
+    for p in points:
+        groups.setdefault((p.task, p.demos, p.agent), {}).setdefault(p.step, []).append(p)
+    out = {}
+    for key, by_step in groups.items():
+        out[key] = {}
+        for step, ps in sorted(by_step.items()):
+            r = [p.reward for p in ps]
+            mean = sum(r) / len(r)
+            std = math.sqrt(sum((x - mean) ** 2 for x in r) / len(r))
+            out[key][step] = (mean, std, len(r), sum(p.train_seconds for p in ps) / len(ps))
+    return out
+
+
+def print_table(points: list[ConvergePoint]) -> None:
+    """Rows: task / demos / agent; columns: SGD steps; entries: mean ± std success (%) over seeds."""
+    from rich.console import Console
+    from rich.table import Table
+
+    summary = summarize(points)
+    steps = sorted({p.step for p in points})
+    table = Table(title="Success (mean reward on unseen test seeds, %, mean ± std over training seeds) vs SGD steps")
+    for name in ("task", "demos", "agent", "seeds"):
+        table.add_column(name)
+    for s in steps:
+        table.add_column(f"{s}", justify="right")
+    for (task, n, agent), by_step in summary.items():
+        seeds = max(v[2] for v in by_step.values())
+        row = [task, str(n), agent, str(seeds)]
+        for s in steps:
+            v = by_step.get(s)
+            row.append("" if v is None else f"{100 * v[0]:.1f} ± {100 * v[1]:.1f}\n({v[3]:.0f} s)")
+        table.add_row(*row)
+    Console().print(table)
+
+
+def plot(points: list[ConvergePoint], out: str | Path) -> Path:
+    """One panel per (task, demos), success vs SGD steps, one line per agent (mean ± std band)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    summary = summarize(points)
+    panels = sorted({(t, n) for t, n, _ in summary})
+    if not panels:
+        raise ValueError("no convergence points to plot")
+    fig, axes = plt.subplots(len(panels), 1, figsize=(6, 3.2 * len(panels)), dpi=120, squeeze=False)
+    for ax, (task, n) in zip(axes[:, 0], panels):
+        for (t, d, agent), by_step in summary.items():
+            if (t, d) != (task, n):
+                continue
+            xs = sorted(by_step)
+            mean = [100 * by_step[x][0] for x in xs]
+            std = [100 * by_step[x][1] for x in xs]
+            seeds = max(by_step[x][2] for x in xs)
+            line, = ax.plot(xs, mean, marker="o", label=f"{agent} ({seeds} seed{'s' if seeds > 1 else ''})")
+            ax.fill_between(xs, [m - s for m, s in zip(mean, std)], [m + s for m, s in zip(mean, std)],
+                            color=line.get_color(), alpha=0.2)
+        ax.set_title(f"{task}, {n} demo{'s' if n > 1 else ''}")
+        ax.set_xscale("log")
+        ax.set_xlabel("SGD steps")
+        ax.set_ylabel("success (%)")
+        ax.set_ylim(-2, 102)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(loc="lower right")
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out

@@ -1,0 +1,44 @@
+"""bench converge: a tiny grid runs end to end, stops at each listed step, caches its points, plots."""
+
+import json
+
+import pytest
+
+from etn.bench import converge
+from etn.checkpoint import list_checkpoints
+
+
+@pytest.mark.usefixtures("one_thread")
+def test_tiny_grid_checkpoints_each_step_caches_and_plots(tmp_path, monkeypatch, capsys):
+    kwargs = dict(tasks=["block-insertion"], demos=[1], agents=["equivariant"], steps=[2, 1], seeds=[0],
+                  test_episodes=1, root=tmp_path, device="cpu", progress=False)
+    points = converge.run(**kwargs)
+    assert [(p.step, p.seed, p.episodes) for p in points] == [(1, 0, 1), (2, 0, 1)]
+    assert all(0.0 <= p.reward <= 1.0 for p in points)
+    assert points[1].train_seconds > points[0].train_seconds > 0
+    run = converge.run_dir(tmp_path, "block-insertion", "equivariant", 1, 0)
+    assert [s for s, _ in list_checkpoints(run)] == [1, 2]  # one checkpoint per listed step
+    assert set(json.loads((run / converge.POINTS_FILE).read_text())) == {"1", "2"}
+    assert "block-insertion" in capsys.readouterr().out  # the table
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("a finished point was trained again")
+
+    monkeypatch.setattr("etn.train.train", no_training)
+    assert converge.run(**kwargs) == points
+
+    summary = converge.summarize(points)
+    assert set(summary[("block-insertion", 1, "equivariant")]) == {1, 2}
+    png = converge.plot(points, tmp_path / "fig" / "converge.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_summary_mean_and_std_over_seeds():
+    pts = [converge.ConvergePoint("t", 1, "a", seed, 10, r, r, 4, 1.0) for seed, r in ((0, 0.5), (1, 1.0))]
+    (mean, std, n, seconds), = converge.summarize(pts)[("t", 1, "a")].values()
+    assert (mean, std, n, seconds) == (0.75, 0.25, 2, 1.0)
+
+
+def test_bad_steps_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="positive"):
+        converge.run(["block-insertion"], [1], ["equivariant"], [0, 10], [0], root=tmp_path)
