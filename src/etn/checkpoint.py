@@ -8,12 +8,19 @@ A checkpoint ``ckpt-0001000.safetensors`` holds
 * ``rng/torch``: torch's CPU generator state;
 
 and, in the header metadata, the step, the training config, the optimiser's
-hyper-parameters and the numpy generator state as JSON. Writes are atomic
-(temporary file, fsync, rename), so a killed run never leaves a partial file.
+hyper-parameters, the numpy generator state as JSON and ``sha256``, a digest of
+every tensor (name, dtype, shape and bytes; see ``tensor_digest``). Writes are
+atomic (temporary file, fsync, rename), so a killed run never leaves a partial file.
+
+Reading verifies: the header and format, the digest (a flipped byte anywhere in the
+tensor data is a ``CheckpointError``), and that every model parameter is finite.
+Checkpoints written before the digest existed load without that check.
+``latest_valid_checkpoint`` finds the newest checkpoint of a run that passes all of it.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 from pathlib import Path
@@ -58,6 +65,16 @@ def learnable_state(model: torch.nn.Module) -> dict[str, torch.Tensor]:
     return {k: v.detach().to("cpu").contiguous() for k, v in state.items()}
 
 
+def tensor_digest(tensors: dict[str, torch.Tensor]) -> str:
+    """SHA-256 (hex) of tensors: for each name in sorted order, the name, dtype, shape and raw bytes."""
+    h = hashlib.sha256()
+    for name in sorted(tensors):
+        t = tensors[name].detach().to("cpu").contiguous()
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
 def save_checkpoint(
     path: str | Path,
     model: torch.nn.Module,
@@ -81,6 +98,7 @@ def save_checkpoint(
         meta["rng_numpy"] = json.dumps(rng.bit_generator.state)
     if extra:
         meta["extra"] = json.dumps(extra)
+    meta["sha256"] = tensor_digest(tensors)
     with atomic_target(path) as tmp:
         save_file(tensors, tmp, metadata=meta)
     return path
@@ -110,7 +128,36 @@ def read_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], dict]:
         tensors = load_file(str(path))
     except (SafetensorError, OSError, ValueError) as err:
         raise CheckpointError(f"{path} is not a readable checkpoint: {err}") from err
+    if "sha256" in meta and tensor_digest(tensors) != meta["sha256"]:
+        raise CheckpointError(f"{path} is corrupt: its tensors do not match the checksum stored with them")
+    bad = [k for k, v in tensors.items() if k.startswith("model/") and v.is_floating_point()
+           and not bool(torch.isfinite(v).all())]
+    if bad:
+        raise CheckpointError(f"{path} has non-finite (NaN or infinite) parameters: {', '.join(bad[:3])}"
+                              + (f" and {len(bad) - 3} more" if len(bad) > 3 else ""))
     return tensors, meta
+
+
+def latest_valid_checkpoint(run_dir: str | Path) -> tuple[int, Path, list[tuple[Path, str]]] | None:
+    """(step, path, skipped) of the newest checkpoint of ``run_dir`` that reads and verifies.
+
+    ``skipped`` lists the newer checkpoints that did not, each with the reason. None when the
+    folder has no checkpoint; ``CheckpointError`` when it has some and none is valid.
+    """
+    skipped: list[tuple[Path, str]] = []
+    for step, path in reversed(list_checkpoints(run_dir)):
+        try:
+            meta = read_checkpoint(path)[1]
+        except CheckpointError as err:
+            skipped.append((path, str(err)))
+            continue
+        if int(meta.get("step", -1)) != step:
+            skipped.append((path, f"{path} says step {meta.get('step')}, its name says {step}"))
+            continue
+        return step, path, skipped
+    if skipped:
+        raise CheckpointError(f"{run_dir} has no valid checkpoint: " + "; ".join(r for _, r in skipped))
+    return None
 
 
 def load_checkpoint(

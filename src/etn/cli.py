@@ -1,4 +1,4 @@
-"""The ``etn`` command line: tasks, demos, show, train, evaluate, plot, bench.
+"""The ``etn`` command line: tasks, demos, show, train, evaluate, plot, doctor, bench.
 
 Every subcommand ends by printing one line of ``key=value`` pairs (for scripts).
 Heavy imports happen inside the commands so ``etn --help`` is instant.
@@ -173,6 +173,22 @@ def plot(
 
 
 @app.command()
+def doctor(
+    path: Path = typer.Argument(..., help="a run folder (etn train --out) or a dataset folder (etn demos --out)"),
+) -> None:
+    """Verify a run or dataset (checksums, shapes, config consistency, leftover temp files): one-line verdict."""
+    from etn.doctor import diagnose
+
+    try:
+        diag = diagnose(path)
+    except ValueError as err:
+        _fail(str(err))
+    typer.echo(diag.line())
+    if not diag.ok:
+        raise typer.Exit(code=1)
+
+
+@app.command()
 def agents() -> None:
     """List the agents (models and ablations) that `etn train --agent` accepts."""
     from etn.agents.registry import AGENTS
@@ -293,7 +309,7 @@ def quickstart(
     task: str = typer.Argument("block-insertion", help="task name"),
     root: Path = typer.Option(Path("quickstart"), help="folder for the demos and the run"),
     demos: int = typer.Option(1, min=1, help="demonstrations to train on"),
-    steps: int = typer.Option(400, min=1, help="SGD steps (about 1-3 s each for the lite model on 2 CPU cores)"),
+    steps: int = typer.Option(50, min=1, help="SGD steps (about 1-3 s each for the lite model on 2 CPU cores)"),
     episodes: int = typer.Option(20, min=1, help="test episodes to evaluate on"),
     agent: str = typer.Option("equivariant", help="agent"),
 ) -> None:
@@ -321,8 +337,31 @@ def quickstart(
           mean_reward=result["mean_reward"], solved=result["solved"])
 
 
-def main() -> None:  # pragma: no cover - console entry point
-    app()
+def main(argv: list[str] | None = None) -> None:
+    """The console entry point: ``app`` with every expected failure as one ``error:`` line.
+
+    Missing, unreadable or read-only paths (``OSError``), bad values (``ValueError``) and a
+    policy refusing to act (``RuntimeError``) end with exit code 2 and no traceback; set
+    ``ETN_DEBUG=1`` to see the traceback.
+    """
+    import os
+    import sys
+
+    try:
+        app(args=argv, standalone_mode=True)
+    except (OSError, ValueError, RuntimeError) as err:
+        if os.environ.get("ETN_DEBUG"):
+            raise
+        typer.secho(f"error: {_describe(err)}", err=True, fg="red")
+        sys.exit(2)
+
+
+def _describe(err: Exception) -> str:
+    if isinstance(err, OSError) and err.filename is not None:
+        reason = err.strerror or type(err).__name__
+        return f"{reason}: {err.filename}"
+    text = str(err).strip().splitlines()
+    return text[0] if text else type(err).__name__
 
 
 if __name__ == "__main__":  # pragma: no cover

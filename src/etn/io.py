@@ -1,7 +1,8 @@
-"""Small I/O helpers shared by every writer: atomic file writes and key=value summaries."""
+"""Small I/O helpers shared by every writer: atomic file writes, folder locks, key=value summaries."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 from contextlib import contextmanager
@@ -37,6 +38,56 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 
 def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+class FolderLocked(ValueError):
+    """Another live process holds a folder's lock."""
+
+
+LOCK_NAME = ".lock"
+
+
+@contextmanager
+def folder_lock(folder: str | Path, what: str):
+    """Hold an exclusive lock on ``folder`` (file ``folder/.lock``, holding the holder's pid).
+
+    A second writer gets :class:`FolderLocked` naming ``what`` and the holder's pid. The lock
+    is an ``flock``, which the kernel drops when its process dies, so a stale lock file left
+    by a killed process is simply taken over. On systems without ``fcntl`` there is no lock.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: no lock
+        yield
+        return
+    path = Path(folder) / LOCK_NAME
+    with open(path, "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            holder = f.read().strip() or "unknown"
+            raise FolderLocked(f"{folder}: another {what} (pid {holder}) is writing to this folder") from None
+        f.seek(0)
+        f.truncate()
+        f.write(str(os.getpid()))
+        f.flush()
+        try:
+            yield
+        finally:
+            with contextlib.suppress(OSError):
+                f.seek(0)
+                f.truncate()
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def warn(message: str) -> None:
+    """One ``warning: ...`` line on stderr (kept clear of tqdm bars)."""
+    import sys
+
+    from tqdm import tqdm
+
+    tqdm.write(f"warning: {message}", file=sys.stderr)
 
 
 def summary_line(fields: dict) -> str:

@@ -15,16 +15,31 @@ import torch
 
 from etn import geometry
 from etn.agents.registry import build_agent
-from etn.checkpoint import CheckpointError, list_checkpoints, load_checkpoint, read_metadata
+from etn.checkpoint import CheckpointError, latest_valid_checkpoint, list_checkpoints, load_checkpoint, read_metadata
 from etn.config import TrainConfig, resolve_device
+from etn.io import warn
 from etn.models.preprocess import preprocess
 
 
-def validate_observation(obs, pixel_size: float = geometry.PIXEL_SIZE, shape=geometry.HEIGHTMAP_SHAPE) -> None:
-    """Raise ValueError naming the problem if ``obs`` is not a valid heightmap observation."""
+#: Plausible heights (metres above the table): a little below it (sensor noise, a table
+#: that is not quite flat) up to the top of the workspace bounds plus this margin.
+MIN_HEIGHT = -0.01
+HEIGHT_MARGIN = 0.05
+
+
+def validate_observation(obs, pixel_size: float = geometry.PIXEL_SIZE, shape=geometry.HEIGHTMAP_SHAPE,
+                         bounds=geometry.BOUNDS) -> None:
+    """Raise ValueError naming the problem if ``obs`` is not a valid heightmap observation.
+
+    Required keys: ``color`` uint8 (H, W, 3); ``depth`` float (H, W), heights above the
+    table in metres, each in [MIN_HEIGHT, bounds z-max + HEIGHT_MARGIN]; ``pixel_size``
+    (metres per cell) and ``bounds`` ((3, 2) finite, min < max per row), both equal to the
+    policy's. Implausible heights get a hint at the usual mistake (millimetres, a flipped
+    sign, heights measured from the camera or the floor instead of the table).
+    """
     if not isinstance(obs, dict):
         raise ValueError(f"observation must be a dict with 'color' and 'depth', got {type(obs).__name__}")
-    for key in ("color", "depth"):
+    for key in ("color", "depth", "pixel_size", "bounds"):
         if key not in obs:
             raise ValueError(f"observation is missing {key!r}")
     color, depth = np.asarray(obs["color"]), np.asarray(obs["depth"])
@@ -39,14 +54,62 @@ def validate_observation(obs, pixel_size: float = geometry.PIXEL_SIZE, shape=geo
         raise ValueError(f"observation 'depth' must be float heights in metres, got {depth.dtype}")
     if not np.all(np.isfinite(depth)):
         raise ValueError(f"observation 'depth' has {int(np.sum(~np.isfinite(depth)))} NaN or infinite values")
-    if "pixel_size" in obs:
-        ps = float(np.asarray(obs["pixel_size"]))
-        if not np.isclose(ps, pixel_size, rtol=1e-4):
-            raise ValueError(f"observation pixel_size {ps} does not match the policy's {pixel_size}")
-    if "bounds" in obs:
-        b = np.asarray(obs["bounds"], dtype=np.float64)
-        if b.shape != (3, 2) or not np.allclose(b[:2], geometry.BOUNDS[:2], atol=1e-6):
-            raise ValueError(f"observation bounds {b.tolist()} do not match the policy's {geometry.BOUNDS.tolist()}")
+    ps = _pixel_size(obs["pixel_size"])
+    if not np.isclose(ps, pixel_size, rtol=1e-4):
+        raise ValueError(f"observation pixel_size {ps} does not match the policy's {pixel_size}")
+    b = _bounds(obs["bounds"])
+    if not np.allclose(b[:2], np.asarray(bounds)[:2], atol=1e-6):
+        raise ValueError(f"observation bounds {b.tolist()} do not match the policy's {np.asarray(bounds).tolist()}")
+    _check_heights(depth, float(b[2, 1]))
+
+
+def _pixel_size(value) -> float:
+    try:
+        if value is None or isinstance(value, (str, bytes)) or np.ndim(value) != 0:
+            raise TypeError
+        ps = float(np.asarray(value, dtype=np.float64))
+    except (TypeError, ValueError):
+        raise ValueError(f"observation pixel_size must be a number (metres per cell), got {value!r}") from None
+    if not np.isfinite(ps) or ps <= 0:
+        raise ValueError(f"observation pixel_size must be a positive number of metres, got {ps}")
+    return ps
+
+
+def _bounds(value) -> np.ndarray:
+    try:
+        if value is None or isinstance(value, (str, bytes)):
+            raise TypeError
+        b = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"observation bounds must be a (3, 2) array of numbers, got {value!r}") from None
+    if b.shape != (3, 2):
+        raise ValueError(f"observation bounds must have shape (3, 2) ([[x0, x1], [y0, y1], [z0, z1]]), got {b.shape}")
+    if not np.all(np.isfinite(b)):
+        raise ValueError(f"observation bounds must be finite, got {b.tolist()}")
+    if not np.all(b[:, 0] < b[:, 1]):
+        raise ValueError(f"observation bounds need min < max in every row, got {b.tolist()}")
+    return b
+
+
+def _check_heights(depth: np.ndarray, z_max: float) -> None:
+    lo, hi = float(depth.min()), float(depth.max())
+    top = z_max + HEIGHT_MARGIN
+    if lo >= MIN_HEIGHT and hi <= top:
+        return
+    if hi > top:
+        if float(np.median(depth)) > top:
+            hint = "most cells are far above the table: heights must be measured from the table top, " \
+                   "not distances from the camera or the floor"
+        elif hi <= 1000 * top and lo >= 1000 * MIN_HEIGHT:
+            hint = "they look like millimetres: divide by 1000"
+        else:
+            hint = "some cells are far above the workspace: check the camera calibration"
+        raise ValueError(f"observation 'depth' reaches {hi:.4g} m, above the workspace top {top:.3g} m; {hint}")
+    if float(np.median(depth)) < MIN_HEIGHT or abs(lo) > abs(hi):
+        hint = "they look negated: heights are positive upwards from the table top"
+    else:
+        hint = "subtract the table's height, so that the table reads 0"
+    raise ValueError(f"observation 'depth' goes down to {lo:.4g} m, below the table ({MIN_HEIGHT} m); {hint}")
 
 
 class Policy:
@@ -61,7 +124,7 @@ class Policy:
 
     def plan(self, obs: dict) -> dict:
         """Like ``act`` but also returns pixel labels and the logit maps (for drawing)."""
-        validate_observation(obs, self.coder.pixel_size)
+        validate_observation(obs, self.coder.pixel_size, bounds=self.coder.bounds)
         x = preprocess(np.asarray(obs["color"]), np.asarray(obs["depth"], dtype=np.float32)).to(self.device)
         out = self.agent.act(x)
         out["action"] = self.coder.decode(out["pick_uv"], out["pick_bin"], out["place_uv"], out["place_bin"])
@@ -83,7 +146,10 @@ def resolve_checkpoint(path: str | Path, which: str = "last") -> Path:
     if not ckpts:
         raise CheckpointError(f"{path} holds no checkpoints")
     if which == "last":
-        return ckpts[max(ckpts)]
+        _, newest, skipped = latest_valid_checkpoint(path)
+        for bad, reason in skipped:
+            warn(f"skipped checkpoint {bad.name}: {reason}; using {newest.name}")
+        return newest
     if which == "best":
         from etn.evaluate import best_step
 

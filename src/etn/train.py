@@ -29,9 +29,11 @@ import torch
 from tqdm import tqdm
 
 from etn.agents.registry import build_agent
-from etn.checkpoint import list_checkpoints, load_checkpoint, save_checkpoint, checkpoint_name
+from etn.checkpoint import checkpoint_name, latest_valid_checkpoint, load_checkpoint, save_checkpoint
 from etn.config import TrainConfig, resolve_device
 from etn.data.dataset import DemoDataset
+from etn.data.episodes import clean_temp_files
+from etn.io import folder_lock, warn
 from etn.models.preprocess import preprocess
 
 
@@ -62,10 +64,21 @@ def _task_uses_gripper(task: str) -> bool:
 
 
 def train(config: TrainConfig, progress: bool = True) -> dict:
-    """Train (or resume) the run described by ``config``; returns a summary dict."""
+    """Train (or resume) the run described by ``config``; returns a summary dict.
+
+    Everything is checked (task, data, agent, device, an existing run's config) before
+    anything is written, so a refused command leaves the folder as it was. While it runs,
+    the run folder is locked: a second writer gets a ``FolderLocked`` error naming this
+    process. Resuming skips (and reports) newest checkpoints that fail verification.
+    """
     out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"run folder {out} exists and is not a folder")
     config.gripper = _task_uses_gripper(config.task)
+    device = resolve_device(config.device)
+    dataset = DemoDataset(config.data, config.demos, augment=config.augment)
+    if dataset.metadata.get("task") not in (None, config.task):
+        raise ValueError(f"{config.data} holds {dataset.metadata.get('task')} demos, not {config.task}")
     config_path = out / "config.json"
     if config_path.exists():
         saved = TrainConfig.load(config_path)
@@ -74,27 +87,32 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
             raise ValueError(
                 f"{out} holds a different run (differs in: {', '.join(diff)}); use another --out"
             )
-    config.save(config_path)
-
-    device = resolve_device(config.device)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
-    dataset = DemoDataset(config.data, config.demos, augment=config.augment)
-    if dataset.metadata.get("task") not in (None, config.task):
-        raise ValueError(f"{config.data} holds {dataset.metadata.get('task')} demos, not {config.task}")
     agent, coder = build_agent(config)
     agent.to(device)
     optimizer = torch.optim.Adam(agent.parameters(), lr=config.lr)
 
+    out.mkdir(parents=True, exist_ok=True)
+    with folder_lock(out, "`etn train`"):
+        for stale in clean_temp_files(out):
+            warn(f"removed {stale.name}, left by a killed writer")
+        config.save(config_path)
+        return _run(config, out, agent, coder, optimizer, dataset, rng, device, progress)
+
+
+def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress) -> dict:
     start = 0
-    checkpoints = list_checkpoints(out)
-    if checkpoints:
-        step0, path = checkpoints[-1]
+    latest = latest_valid_checkpoint(out)
+    if latest is not None:
+        _, path, skipped = latest
+        for bad, reason in skipped:
+            warn(f"skipped checkpoint {bad.name}: {reason}")
         meta = load_checkpoint(path, agent, optimizer, rng)
         start = meta["step"]
-        if start != step0:
-            raise ValueError(f"{path} says step {start}, its name says {step0}")
         _truncate_metrics(out / "metrics.jsonl", start)
+        if skipped:
+            warn(f"resuming from {path.name} (step {start})")
 
     save_every = config.save_every or (config.eval_every or max(1, min(1000, config.steps // 5)))
     writer = _tensorboard(out)

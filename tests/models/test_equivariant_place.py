@@ -104,14 +104,30 @@ def test_crop_is_centred_on_pick_pixel():
         crop_around(obs, torch.tensor([[32, 0], [0, 0]]), 8)
 
 
-def test_initial_loss_not_saturated():
+def _steps_to_learn_one_sample(model, steps=30):
+    """Adam steps (lr 1e-3) until the place argmax is one sample's label; None if never."""
+    obs, pick = torch.randn(1, 4, 32, 32), torch.tensor([[10, 12]])
+    target = torch.tensor([(3 * 32 + 20) * 32 + 7])  # rotation bin 3, pixel (20, 7)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    for step in range(1, steps + 1):
+        loss = F.cross_entropy(model(obs, pick).flatten(1), target)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        with torch.no_grad():
+            if int(model(obs, pick).flatten(1).argmax()) == int(target):
+                return step
+    return None
+
+
+def test_logit_scale_lets_one_sample_be_learned_in_a_few_steps():
+    """The 1/sqrt(k S^2) temperature learns a sample in < 30 steps; the old 1/(k S^2) does not."""
+    config = ModelConfig(group_order=4, unet_widths=(2, 2, 2, 2, 2), crop_size=16, n_rotations=8)
     torch.manual_seed(0)
-    model = EquivariantPlace(ModelConfig.lite())
-    obs = torch.randn(1, 4, 160, 80) * 2.0
-    with torch.no_grad():
-        logits = model(obs, torch.tensor([[80, 40]]))
-    assert logits.shape == (1, 36, 160, 80)
-    target = torch.tensor([36 * 160 * 80 // 3])
-    loss = F.cross_entropy(logits.flatten(1), target).item()
-    uniform = math.log(36 * 160 * 80)
-    assert abs(loss - uniform) < 2.0, (loss, uniform)
+    model = EquivariantPlace(config)
+    assert model.scale == pytest.approx(1 / math.sqrt(config.place_channels * 17 * 17))
+    assert _steps_to_learn_one_sample(model) is not None
+    torch.manual_seed(0)
+    flat = EquivariantPlace(config)
+    flat.scale = 1.0 / (config.place_channels * 17 * 17)
+    assert _steps_to_learn_one_sample(flat) is None

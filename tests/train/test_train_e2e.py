@@ -32,7 +32,8 @@ def test_a_few_steps_on_one_demo_learn_the_pick(bi_demos, tmp_path):
     # the policy now picks the demonstrated object (within 5 cells = 1.6 cm of the demo's pick)
     ep = EpisodeDir(bi_demos)[0]
     policy = etn.load_policy(out, device="cpu")
-    plan = policy.plan({"color": ep.color[0], "depth": ep.depth[0]})
+    plan = policy.plan({"color": ep.color[0], "depth": ep.depth[0], "pixel_size": policy.coder.pixel_size,
+                        "bounds": policy.coder.bounds})
     true_uv = policy.coder.pixel(ep.pick[0][:2])
     assert np.abs(np.subtract(plan["pick_uv"], true_uv)).max() <= 5, (plan["pick_uv"], true_uv)
 

@@ -99,7 +99,7 @@ class Agent(nn.Module):
         if obs.shape[0] != 1:
             raise ValueError(f"act takes a batch of one observation, got {obs.shape[0]}")
         _, _, h, w = obs.shape
-        pick_logits = self.pick(obs)[0]
+        pick_logits = _finite(self.pick(obs)[0], "pick")
         pick_bin = None
         if self.pick_has_angles:
             flat = int(pick_logits.reshape(-1).argmax())
@@ -111,8 +111,8 @@ class Agent(nn.Module):
         pick_uv = divmod(cell, w)
         uv = torch.tensor([pick_uv], dtype=torch.long, device=obs.device)
         if self.angle is not None:
-            pick_bin = int(self.angle(obs, uv)[0].argmax())
-        place_logits = self.place(obs, uv)[0]
+            pick_bin = int(_finite(self.angle(obs, uv)[0], "pick-angle").argmax())
+        place_logits = _finite(self.place(obs, uv)[0], "place")
         flat = int(place_logits.reshape(-1).argmax())
         place_bin, cell = divmod(flat, h * w)
         return {
@@ -123,3 +123,12 @@ class Agent(nn.Module):
             "pick_logits": pick_map,
             "place_logits": place_logits,
         }
+
+
+def _finite(logits: torch.Tensor, name: str) -> torch.Tensor:
+    """``logits`` unchanged, or a RuntimeError: an argmax over NaN would look like a decision."""
+    if not bool(torch.isfinite(logits).all()):
+        bad = int((~torch.isfinite(logits)).sum())
+        raise RuntimeError(f"the {name} network produced {bad} non-finite (NaN or infinite) logits; "
+                           "its parameters or the observation are corrupt, refusing to act")
+    return logits

@@ -25,5 +25,14 @@ def build_agent(config) -> tuple[Agent, ActionCoder]:
         name = gripper_name
     models = build_models(name, config.size)
     agent = Agent(pick=models["pick"], place=models["place"], angle=models.get("pick_angle"))
-    coder = ActionCoder(n_rotations=config.n_rotations, n_pick_angles=config.n_pick_angles)
+    # The bin counts come from the networks that were built (one source); a config that
+    # says otherwise (e.g. hand-edited) would silently rescale every decoded angle.
+    n_rotations = models["place"].n_rotations
+    n_pick_angles = getattr(models.get("pick_angle"), "m", None) or getattr(models["pick"], "n_angles", None)
+    for field, built in (("n_rotations", n_rotations), ("n_pick_angles", n_pick_angles)):
+        said = getattr(config, field, None)
+        if built is not None and said is not None and int(said) != int(built):
+            raise ValueError(f"config says {field}={said}, but the {name} networks have {built}; "
+                             "the config was edited or belongs to another model")
+    coder = ActionCoder(n_rotations=n_rotations, n_pick_angles=n_pick_angles or config.n_pick_angles)
     return agent, coder

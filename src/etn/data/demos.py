@@ -27,7 +27,6 @@ the same with any K.
 from __future__ import annotations
 
 import collections
-import contextlib
 import importlib
 import json
 import multiprocessing
@@ -40,7 +39,7 @@ from typing import Any, Callable
 import numpy as np
 
 from etn import geometry
-from etn.io import summary_line
+from etn.io import folder_lock, summary_line
 from etn.data.episodes import (
     FORMAT_VERSION,
     LEDGER_NAME,
@@ -310,25 +309,6 @@ def _write_ledger(out: Path, ledger: dict) -> None:
     os.replace(tmp, path)
 
 
-@contextlib.contextmanager
-def _folder_lock(out: Path):
-    """Hold an exclusive lock on the folder while generating (two writers would clash)."""
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX: no lock
-        yield
-        return
-    with open(out / ".lock", "w") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise DatasetError(out, "another `etn demos` is writing to this folder") from None
-        try:
-            yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
-
-
 # --------------------------------------------------------------------------- generate
 def generate(task: str, split: str, episodes: int, out: os.PathLike | str, workers: int = 1,
              progress: bool = True, env_factory: str | Callable = DEFAULT_ENV_FACTORY) -> dict:
@@ -368,12 +348,16 @@ def generate(task: str, split: str, episodes: int, out: os.PathLike | str, worke
         raise ValueError(f"episodes must be >= 0, got {episodes}")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    if env_factory == DEFAULT_ENV_FACTORY:  # check the task before anything is written
+        from etn.tasks.registry import make_task
+
+        make_task(task)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise DatasetError(out, "not a folder")
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    with _folder_lock(out):
+    with folder_lock(out, "`etn demos`"):
         clean_temp_files(out)
         ledger = read_ledger(out)
         if ledger is not None and (ledger["task"], ledger["split"]) != (task, split):

@@ -1,4 +1,9 @@
-"""Keep pybullet's C-level prints (build banner, "argv[0]=") off stdout: commands end with a key=value line."""
+"""Keep pybullet's C-level prints (build banner, "argv[0]=") off stdout and stderr.
+
+Commands end with a key=value line on stdout and report failures as one ``error:`` line on
+stderr; the banner (printed on stderr by some pybullet builds, stdout by others) would
+break both.
+"""
 
 from __future__ import annotations
 
@@ -18,27 +23,30 @@ def _flush_c_stdout() -> None:
 
 
 @contextlib.contextmanager
-def c_stdout_silenced():
-    """Send what C code prints on fd 1 to /dev/null inside the block (Python's own
-    ``sys.stdout`` is flushed first, so nothing of ours is lost)."""
+def c_stdout_silenced(fds: tuple[int, ...] = (1,)):
+    """Send what C code prints on ``fds`` (default: fd 1) to /dev/null inside the block
+    (Python's own ``sys.stdout``/``sys.stderr`` are flushed first, so nothing of ours is lost)."""
     sys.stdout.flush()
-    saved = os.dup(1)
+    sys.stderr.flush()
+    saved = [os.dup(fd) for fd in fds]
     try:
         with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), 1)
+            for fd in fds:
+                os.dup2(devnull.fileno(), fd)
             try:
                 yield
             finally:
                 _flush_c_stdout()
     finally:
-        os.dup2(saved, 1)
-        os.close(saved)
+        for fd, copy in zip(fds, saved):
+            os.dup2(copy, fd)
+            os.close(copy)
 
 
 def import_pybullet_quietly() -> None:
     if "pybullet" in sys.modules:
         return
-    with c_stdout_silenced():
+    with c_stdout_silenced((1, 2)):
         import pybullet  # noqa: F401  (prints "pybullet build time: ..." from C)
 
 
