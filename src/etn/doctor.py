@@ -18,6 +18,8 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from etn.run import config_path
+
 
 @dataclass
 class Diagnosis:
@@ -54,7 +56,7 @@ def diagnose(path: str | Path) -> Diagnosis:
         raise ValueError(f"{path} is a file; pass a run folder or a dataset folder")
     from etn.checkpoint import list_checkpoints
 
-    if (path / "config.json").exists() or list_checkpoints(path):
+    if config_path(path).exists() or list_checkpoints(path):
         diag = _diagnose_run(path)
     else:
         diag = _diagnose_dataset(path)
@@ -72,7 +74,7 @@ def _diagnose_run(path: Path) -> Diagnosis:
 
     diag = Diagnosis(path, "run")
     try:
-        config = TrainConfig.load(path / "config.json")
+        config = TrainConfig.load(config_path(path))
     except ValueError as err:
         diag.problems.append(str(err))
         return diag

@@ -8,17 +8,15 @@ paper's "success rate" averages it over episodes, in percent); an episode is
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from etn.models.preprocess import preprocess
 
 
-def test_seeds(episodes: int, start: int = 1) -> list[int]:
-    """The first ``episodes`` odd seeds from ``start``."""
+def odd_seeds(episodes: int, start: int = 1) -> list[int]:
+    """The first ``episodes`` odd seeds from ``start`` (test seeds from 1, validation seeds from 10001)."""
     start = start if start % 2 == 1 else start + 1
     return [start + 2 * i for i in range(episodes)]
 
@@ -39,12 +37,15 @@ def evaluate_agent(
     to it (for videos).
     """
     from etn.env import EtnEnv
+    from etn.policy import Policy
 
+    # The same decision path a robot uses: validate the observation, preprocess, act, decode.
+    policy = Policy(agent, coder, config=None, device=device)
     env = EtnEnv(task)
     if hasattr(env.task, "mode"):
         env.task.mode = "test"  # held-out objects where the task has them (assembling-kits)
     totals, failures = [], 0
-    seeds = test_seeds(episodes, seed_start)
+    seeds = odd_seeds(episodes, seed_start)
     bar = tqdm(seeds, disable=not progress, desc=f"evaluate {task}", unit="ep", dynamic_ncols=True)
     try:
         for seed in bar:
@@ -53,9 +54,7 @@ def evaluate_agent(
             for _ in range(env.max_steps):
                 if frames is not None:
                     frames.append(obs["color"].copy())
-                x = preprocess(obs["color"], obs["depth"]).to(device)
-                out = agent.act(x)
-                action = coder.decode(out["pick_uv"], out["pick_bin"], out["place_uv"], out["place_bin"])
+                action = policy.act(obs)
                 obs, reward, terminated, truncated, info = env.step(action)
                 total += float(reward)
                 if info.get("failure"):
@@ -77,37 +76,6 @@ def evaluate_agent(
         "rewards": totals,
         "seeds": seeds,
     }
-
-
-def best_step(run_dir: str | Path) -> int | None:
-    """Step of the best periodic evaluation recorded in ``metrics.jsonl`` (ties: earliest)."""
-    path = Path(run_dir) / "metrics.jsonl"
-    if not path.exists():
-        return None
-    best = None
-    for line in path.read_text().splitlines():
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if "eval/mean_reward" in rec and (best is None or rec["eval/mean_reward"] > best[1]):
-            best = (rec["step"], rec["eval/mean_reward"])
-    return None if best is None else int(best[0])
-
-
-def eval_curve(run_dir: str | Path) -> list[tuple[int, float]]:
-    """(step, mean reward) of every periodic evaluation of a run."""
-    path = Path(run_dir) / "metrics.jsonl"
-    curve = []
-    if path.exists():
-        for line in path.read_text().splitlines():
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            if "eval/mean_reward" in rec:
-                curve.append((int(rec["step"]), float(rec["eval/mean_reward"])))
-    return curve
 
 
 def write_video(frames: list, path: str | Path, fps: int = 2) -> Path:

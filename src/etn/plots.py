@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from etn.evaluate import eval_curve
+from etn.run import METRICS_NAME, eval_curve
 
 
 def plot_curves(runs: list[str | Path], out: str | Path) -> int:
-    """Mean test reward vs SGD steps, one line per run; returns the number of points drawn."""
+    """Mean validation reward (``etn train --eval-every``) vs SGD steps, one line per run; returns the points drawn."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -19,7 +19,7 @@ def plot_curves(runs: list[str | Path], out: str | Path) -> int:
     for run in runs:
         curve = eval_curve(run)
         if not curve:
-            raise ValueError(f"{run} has no evaluations in metrics.jsonl (train with --eval-every)")
+            raise ValueError(f"{run} has no evaluations in {METRICS_NAME} (train with --eval-every)")
         steps, rewards = zip(*curve)
         ax.plot(steps, [100 * r for r in rewards], marker="o", label=Path(run).name)
         points += len(curve)

@@ -18,6 +18,7 @@ from etn.agents.registry import build_agent
 from etn.checkpoint import CheckpointError, latest_valid_checkpoint, list_checkpoints, load_checkpoint, read_metadata
 from etn.config import TrainConfig, resolve_device
 from etn.io import warn
+from etn.run import best_step
 from etn.models.preprocess import preprocess
 
 
@@ -115,7 +116,7 @@ def _check_heights(depth: np.ndarray, z_max: float) -> None:
 class Policy:
     """A trained agent wrapped for deployment: ``act(obs) -> {"pick": (x, y, theta), "place": ...}``."""
 
-    def __init__(self, agent, coder, config: TrainConfig, device: str = "cpu", step: int | None = None):
+    def __init__(self, agent, coder, config: TrainConfig | None = None, device: str = "cpu", step: int | None = None):
         self.agent = agent.to(device).eval()
         self.coder = coder
         self.config = config
@@ -151,8 +152,6 @@ def resolve_checkpoint(path: str | Path, which: str = "last") -> Path:
             warn(f"skipped checkpoint {bad.name}: {reason}; using {newest.name}")
         return newest
     if which == "best":
-        from etn.evaluate import best_step
-
         step = best_step(path)
         if step is None or step not in ckpts:
             return ckpts[max(ckpts)]

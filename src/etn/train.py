@@ -10,17 +10,11 @@ seeds and the score is logged, so the learning curve is recorded. Those are
 checkpoint never peeks at the test seeds (1, 3, 5, ...) that ``etn evaluate``
 reports on.
 
-Run folder layout::
-
-    RUN/config.json              the TrainConfig (JSON)
-    RUN/ckpt-0001000.safetensors parameters + optimiser + RNG state at step 1000
-    RUN/metrics.jsonl            one JSON object per logged step / evaluation
-    RUN/events.out.tfevents.*    TensorBoard
+The run folder's layout and its metrics records are ``etn.run``'s.
 """
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -34,27 +28,8 @@ from etn.config import TrainConfig, resolve_device
 from etn.data.dataset import DemoDataset
 from etn.data.episodes import clean_temp_files
 from etn.io import folder_lock, warn
+from etn.run import append_metrics, config_path, tensorboard_writer, truncate_metrics
 from etn.models.preprocess import preprocess
-
-
-def make_labels(batch: dict, coder, device: str) -> dict[str, torch.Tensor]:
-    """Pixel and angle-bin labels of a batch (see ``etn.agents.actions``)."""
-    pick_theta = batch["pick_theta"].tolist()
-    place_theta = batch["place_theta"].tolist()
-    place_bin = [coder.place_bin(a, b) for a, b in zip(pick_theta, place_theta)]
-    pick_bin = [coder.pick_bin(a) for a in pick_theta]
-    return {
-        "pick_uv": batch["pick_uv"].to(device),
-        "place_uv": batch["place_uv"].to(device),
-        "place_bin": torch.tensor(place_bin, dtype=torch.long, device=device),
-        "pick_bin": torch.tensor(pick_bin, dtype=torch.long, device=device),
-    }
-
-
-def _append_jsonl(path: Path, record: dict) -> None:
-    with open(path, "a") as f:
-        f.write(json.dumps(record) + "\n")
-        f.flush()
 
 
 def _task_uses_gripper(task: str) -> bool:
@@ -79,9 +54,9 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     dataset = DemoDataset(config.data, config.demos, augment=config.augment)
     if dataset.metadata.get("task") not in (None, config.task):
         raise ValueError(f"{config.data} holds {dataset.metadata.get('task')} demos, not {config.task}")
-    config_path = out / "config.json"
-    if config_path.exists():
-        saved = TrainConfig.load(config_path)
+    config_file = config_path(out)
+    if config_file.exists():
+        saved = TrainConfig.load(config_file)
         diff = saved.differences(config)
         if diff:
             raise ValueError(
@@ -97,7 +72,7 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     with folder_lock(out, "`etn train`"):
         for stale in clean_temp_files(out):
             warn(f"removed {stale.name}, left by a killed writer")
-        config.save(config_path)
+        config.save(config_file)
         return _run(config, out, agent, coder, optimizer, dataset, rng, device, progress)
 
 
@@ -110,13 +85,12 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress) -
             warn(f"skipped checkpoint {bad.name}: {reason}")
         meta = load_checkpoint(path, agent, optimizer, rng)
         start = meta["step"]
-        _truncate_metrics(out / "metrics.jsonl", start)
+        truncate_metrics(out, start)
         if skipped:
             warn(f"resuming from {path.name} (step {start})")
 
     save_every = config.save_every or (config.eval_every or max(1, min(1000, config.steps // 5)))
-    writer = _tensorboard(out)
-    metrics_path = out / "metrics.jsonl"
+    writer = tensorboard_writer(out)
     bar = tqdm(total=config.steps, initial=start, disable=not progress, desc="train", unit="step", dynamic_ncols=True)
     agent.train()
     last_loss = float("nan")
@@ -124,7 +98,7 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress) -
     for step in range(start + 1, config.steps + 1):
         batch = dataset.batch(config.batch_size, rng)
         obs = preprocess(batch["color"], batch["depth"]).to(device)
-        labels = make_labels(batch, coder, device)
+        labels = coder.labels(batch, device)
         loss, metrics = agent.loss(obs, labels)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -134,7 +108,7 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress) -
         bar.set_postfix(loss=f"{last_loss:.3f}")
         if step % 10 == 0 or step == config.steps or step == start + 1:
             record = {"step": step, **{k: float(v) for k, v in metrics.items()}}
-            _append_jsonl(metrics_path, record)
+            append_metrics(out, record)
             if writer:
                 for k, v in record.items():
                     if k != "step":
@@ -149,7 +123,7 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress) -
                                     seed_start=config.eval_seed_start)
             agent.train()
             record = {"step": step, "eval/mean_reward": result["mean_reward"], "eval/solved": result["solved"]}
-            _append_jsonl(metrics_path, record)
+            append_metrics(out, record)
             if writer:
                 writer.add_scalar("eval/mean_reward", result["mean_reward"], step)
             bar.write(f"step {step}: eval mean reward {result['mean_reward']:.3f} solved {result['solved']:.2f}")
@@ -166,27 +140,3 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress) -
         "steps_per_s": done_steps / elapsed if elapsed > 0 and done_steps else 0.0,
         "out": str(out),
     }
-
-
-def _truncate_metrics(path: Path, step: int) -> None:
-    """Drop records logged after ``step`` by a run that was killed before its next checkpoint."""
-    if not path.exists():
-        return
-    from etn.io import atomic_write_text
-
-    kept = []
-    for line in path.read_text().splitlines():
-        try:
-            if json.loads(line).get("step", 0) <= step:
-                kept.append(line)
-        except json.JSONDecodeError:  # a line cut by the kill
-            continue
-    atomic_write_text(path, "".join(k + "\n" for k in kept))
-
-
-def _tensorboard(out: Path):
-    try:
-        from torch.utils.tensorboard import SummaryWriter
-    except ImportError:  # pragma: no cover - tensorboard is a dependency
-        return None
-    return SummaryWriter(log_dir=str(out))

@@ -45,6 +45,21 @@ class ActionCoder:
     def pixel(self, xy) -> tuple[int, int]:
         return geometry.world_to_pixel(xy, np.asarray(self.bounds), self.pixel_size)
 
+    def labels(self, batch: dict, device: str = "cpu") -> dict:
+        """The training labels of a dataset batch (``etn.data.dataset``): pick and place cells
+        (already in pixels, augmented), and the pick-angle and place-rotation bins of its yaws."""
+        import torch
+
+        pick_theta = batch["pick_theta"].tolist()
+        place_theta = batch["place_theta"].tolist()
+        return {
+            "pick_uv": batch["pick_uv"].to(device),
+            "place_uv": batch["place_uv"].to(device),
+            "place_bin": torch.tensor([self.place_bin(a, b) for a, b in zip(pick_theta, place_theta)],
+                                      dtype=torch.long, device=device),
+            "pick_bin": torch.tensor([self.pick_bin(a) for a in pick_theta], dtype=torch.long, device=device),
+        }
+
     # -- labels -> world ---------------------------------------------------
     def pick_theta(self, pick_bin: int | None) -> float:
         """World yaw of a pick-angle bin (0 for suction, which has no bin)."""

@@ -51,10 +51,6 @@ class Agent(nn.Module):
         """True when the pick network itself outputs one channel per pick angle."""
         return getattr(self.pick, "n_angles", None) is not None
 
-    @property
-    def uses_pick_angle(self) -> bool:
-        return self.angle is not None or self.pick_has_angles
-
     # -- training ----------------------------------------------------------------
     def loss(self, obs: torch.Tensor, labels: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
         """Cross-entropy of pick (+ angle) and place against one-hot labels.

@@ -74,8 +74,9 @@ def run(
     device: str = "auto",
     workers: int = 1,
 ) -> list[LearnCell]:
-    from etn.evaluate import best_step, eval_curve, evaluate_agent
+    from etn.evaluate import evaluate_agent
     from etn.policy import load_agent
+    from etn.run import best_step, eval_curve
     from etn.train import train
 
     root = Path(root)

@@ -16,8 +16,8 @@ Ravens itself cannot run here, so the comparison the project asks for (an oracle
 episode at least 5x faster than Ravens on the same task and machine) is made against
 a *model* of Ravens' per-episode cost, measured in the same run, on the same seeds'
 scenes, with our robot, in a second environment of the same kind (so our episodes'
-physics is untouched). Following ``shared/ravens-task-facts.md`` (sections 1-5) and
-Ravens' ``environment.py`` / ``tasks/primitives.py``, a modelled episode is:
+physics is untouched). Following Ravens' (google-research/ravens) ``environment.py``, ``cameras.py`` and
+``tasks/primitives.py``, a modelled episode is:
 
 * **Observations**: ``1 + n_actions`` of them (``reset()`` ends with a ``step()``
   that renders one, and every ``step(action)`` renders one, also on a timeout). One

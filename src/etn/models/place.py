@@ -86,6 +86,3 @@ class EquivariantPlace(nn.Module):
     def forward(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
         return self.place_logits_from_crop(obs, self.crop(obs, pick_uv))
 
-    def rotation_angles(self) -> torch.Tensor:
-        """(R,) image-frame angle of each logit channel, 2*pi*k/R."""
-        return torch.arange(self.n_rotations, dtype=torch.float64) * (2 * math.pi / self.n_rotations)

@@ -218,10 +218,6 @@ class TransporterPlace(nn.Module):
         side = 2 * self.radius + 1
         self.scale = 1.0 / math.sqrt(feature_dim * side * side)
 
-    def rotation_angles(self) -> torch.Tensor:
-        """(n_rotations,) image angle of each logit channel, ``2 pi k / n_rotations``."""
-        return torch.arange(self.n_rotations, dtype=torch.float64) * (2 * math.pi / self.n_rotations)
-
     def crop(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
         """(B, C, H, W), pick_uv (B, 2) long (row, col) -> context crops (B, C, Sc, Sc),
         Sc = 2 * context_radius + 1, centred on the pick pixel, zero outside the scene."""

@@ -191,11 +191,4 @@ class Suction(MountedTool):
     def check_grasp(self) -> bool:
         return self.held_id is not None
 
-    def held_bottom_below_tip(self) -> float:
-        """How far (m) the held object's lowest point hangs below the tool tip; 0 if nothing is held."""
-        if self.held_id is None:
-            return 0.0
-        lo, _ = self.p.getAABB(self.held_id)
-        tip, _, _ = self.robot.tip_pose()
-        return max(0.0, float(tip[2] - lo[2]))
 

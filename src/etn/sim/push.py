@@ -5,7 +5,7 @@ whose effector is the spatula (``etn.sim.spatula``). ``pick`` and ``place`` are 
 start and the end of the push in world metres; their thetas are ignored, as in Ravens:
 the blade is turned to face the push direction ``u = (place - pick) / |place - pick|``.
 
-Geometry (Ravens' ``primitives.push``, see ``shared/ravens-task-facts.md`` section 4):
+Geometry (Ravens' ``primitives.push``, google-research/ravens ``ravens/tasks/primitives.py``):
 the blade sets down ``START_BACK`` behind ``pick`` (less where that would leave the
 workspace) and stops ``END_BACK`` before ``place``, both along ``u``, so an object
 at ``pick`` is caught by the blade and ends about ``END_BACK`` short of ``place``. The

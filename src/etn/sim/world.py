@@ -217,11 +217,6 @@ class World:
         self._kinds[int(body_id)] = kind
         return int(body_id)
 
-    def remove_body(self, body_id: int) -> None:
-        """Delete a body from the simulation and the registry."""
-        self._kinds.pop(int(body_id), None)
-        self.p.removeBody(int(body_id))
-
     def kind(self, body_id: int) -> str | None:
         """The registered kind of ``body_id``, or ``None`` if it is not registered."""
         return self._kinds.get(int(body_id))

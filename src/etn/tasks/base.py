@@ -2,7 +2,7 @@
 
 A task builds its scene in :meth:`Task.reset` from a seeded ``numpy.random.Generator``
 (never the global RNG), then describes success as a list of :class:`Goal` steps that
-are scored in order (Ravens' convention, see ``shared/ravens-task-facts.md`` sections 6-7):
+are scored in order (Ravens' convention: google-research/ravens, ``ravens/tasks/task.py``):
 
 * only ``goals[0]`` is scored; its score is ``max_reward`` times the share of its
   objects that sit on an allowed target;

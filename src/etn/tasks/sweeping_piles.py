@@ -1,6 +1,6 @@
 """sweeping-piles: push a pile of 50 small cubes into a 12 x 12 cm zone with a spatula.
 
-Scene (Ravens' facts, ``shared/ravens-task-facts.md`` section 6): 50 cubes of 1 cm and
+Scene (as Ravens' ``ravens/tasks/sweeping_piles.py``): 50 cubes of 1 cm and
 1 g, scattered with random yaws over x in [0.4, 0.6], y in [-0.1, 0.1] (drawn apart from
 each other, so the pile starts at rest), and a flat, visual-only 12 x 12 cm goal zone
 with a random pose elsewhere on the table. The effector is the spatula
