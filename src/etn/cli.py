@@ -220,18 +220,29 @@ def bench_model(
     agents: Optional[str] = typer.Option(None, help="comma-separated agents (default: all)"),
     batches: str = typer.Option("1,8", help="comma-separated batch sizes for the training step"),
     repeats: int = typer.Option(3, min=1, help="timed repeats (median) after a warm-up"),
+    warmup: int = typer.Option(1, min=0, help="untimed calls first (training: at least 1)"),
+    budget: Optional[float] = typer.Option(None, help="max seconds of timed calls per agent and phase (>= 1 call)"),
+    threads: Optional[int] = typer.Option(None, min=1, help="torch intra-op threads (default: torch's)"),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="also write the rows to this JSON file"),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
 ) -> None:
     """Parameters, step time, act time and memory of every agent, side by side."""
     from etn.bench import model as bench
 
-    rows = bench.main(
-        sizes=tuple(sizes.split(",")),
-        agents=tuple(agents.split(",")) if agents else None,
-        batches=tuple(int(b) for b in batches.split(",")),
-        repeats=repeats,
-        device=device,
-    )
+    try:
+        rows = bench.main(
+            sizes=tuple(sizes.split(",")),
+            agents=tuple(agents.split(",")) if agents else None,
+            batches=tuple(_ints(batches, "batches")),
+            repeats=repeats,
+            warmup=warmup,
+            json_out=json_out,
+            budget_s=budget,
+            threads=threads,
+            device=device,
+        )
+    except ValueError as err:
+        _fail(str(err))
     _emit(command="bench-model", rows=len(rows))
 
 

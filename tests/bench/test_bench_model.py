@@ -56,16 +56,18 @@ def test_run_rows_ratios_and_initial_losses(monkeypatch):
     )
 
 
-def test_gripper_loss_and_act_use_all_angle_channels():
-    models = _tiny_models("transporter-gripper")
+def test_gripper_loss_and_act_use_all_angle_channels(monkeypatch):
+    monkeypatch.setattr(registry, "build_models", _tiny_models)
+    agent = bench._Agent("transporter-gripper", "lite", torch.device("cpu"))
     obs = torch.randn(2, 4, 32, 32)
-    labels = (torch.tensor([[1, 2], [30, 31]]), torch.tensor([0, 17]), torch.tensor([[5, 5], [9, 9]]),
-              torch.tensor([3, 35]))
-    # one softmax over 18*H*W pick cells plus one over 36*H*W place cells, near-uniform at init
-    loss = bench._losses(models, obs, labels)
+    labels = {"pick_uv": torch.tensor([[1, 2], [30, 31]]), "pick_bin": torch.tensor([0, 17]),
+              "place_uv": torch.tensor([[5, 5], [9, 9]]), "place_bin": torch.tensor([3, 35])}
+    # the agent's own loss: one softmax over 18*H*W pick cells plus one over 36*H*W place cells
+    loss, _ = agent.agent.loss(obs, labels)
     assert abs(loss.item() - math.log(18 * 32 * 32) - math.log(36 * 32 * 32)) < 1.0
-    uv, pick_bin, place_uv, place_bin = bench._act(models, obs[:1])
-    assert 0 <= pick_bin < 18 and 0 <= place_bin < 36 and uv.shape == (1, 2)
+    agent.train_step(obs, labels)
+    out = agent.act(obs[:1])
+    assert 0 <= out["pick_bin"] < 18 and 0 <= out["place_bin"] < 36 and len(out["pick_uv"]) == 2
     assert bench._baseline("equivariant-gripper") == "transporter-gripper"
 
 

@@ -12,13 +12,14 @@ unevenly; ``threads=1`` makes ``step_cpu_s`` close to the pure compute time.
 
 * ``params``: trainable scalars of all the agent's modules;
 * ``step_s``: one training step on random (B, 4, 320, 160) inputs (normalised scale),
-  the same for every agent, with random one-hot labels: forward, cross-entropy losses
+  the same for every agent, with random one-hot labels: ``Agent.loss`` (the loss
+  ``etn train`` minimises: cross-entropies
   of pick (over H*W, or n_angles*H*W for the rotated-input gripper pick; plus the
   18-way angle loss for the equivariant gripper) and place (over 36*H*W, conditioned
-  on the labelled pick pixel, as in training), backward, ``Adam.step`` (lr 1e-4);
+  on the labelled pick pixel), backward, ``Adam.step`` (lr 1e-4);
   ``step_cpu_s`` is the process CPU time of that step (all threads);
-* ``act_s``: one decision at batch 1 without gradients, modules in eval mode: pick
-  argmax (and the angle argmax), then place at that pixel and its argmax;
+* ``act_s``: one ``Agent.act`` at batch 1 (no gradients, eval mode): pick argmax (and
+  the angle argmax), then place at that pixel and its argmax;
 * memory, on CPU: for each timed call, the process's resident-set high-water mark
   (``VmHWM``, reset through ``/proc/self/clear_refs`` just before the call, after
   freed heap is returned to the OS with ``malloc_trim``) minus its resident set
@@ -33,20 +34,20 @@ unevenly; ``threads=1`` makes ``step_cpu_s`` close to the pure compute time.
 
 Full runs are long on a CPU (the default-size rotated-input gripper pick runs 18
 copies of a 358 x 358 image through a 7.5 M-parameter ResNet); use subsets
-(``--sizes lite --batch 1``) or ``--budget`` seconds per agent and phase.
+(``etn bench model --sizes lite --batches 1``) or ``--budget`` seconds per agent and phase.
 """
 
 from __future__ import annotations
 
-import argparse
 import ctypes
 import json
 import os
 import statistics
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+
+from etn.config import resolve_device
 
 H, W = 320, 160
 LR = 1e-4
@@ -155,75 +156,40 @@ def _clock(fn, device) -> tuple[float, float]:
     return time.perf_counter() - t0, time.process_time() - c0
 
 
-def _losses(models, obs, labels):
-    """Sum of the pick (and angle) and place cross-entropies for one batch."""
-    import torch.nn.functional as F
-
-    pick_uv, pick_bin, place_uv, place_bin = labels
-    b, _, H, W = obs.shape
-    flat = pick_uv[:, 0] * W + pick_uv[:, 1]
-    pick = models["pick"](obs)
-    if pick.dim() == 4:  # rotated-input gripper pick: (B, n_angles, H, W), one softmax over all
-        loss = F.cross_entropy(pick.reshape(b, -1), pick_bin * H * W + flat)
-    else:
-        loss = F.cross_entropy(pick.reshape(b, -1), flat)
-    if "pick_angle" in models:
-        loss = loss + F.cross_entropy(models["pick_angle"](obs, pick_uv), pick_bin)
-    place = models["place"](obs, pick_uv)
-    return loss + F.cross_entropy(place.reshape(b, -1), place_bin * H * W + place_uv[:, 0] * W + place_uv[:, 1])
-
-
-def _act(models, obs):
-    """One decision (batch 1, no grad): pick pixel and angle, then place pixel and rotation."""
-    import torch
-
-    H, W = obs.shape[-2:]
-    with torch.no_grad():
-        pick = models["pick"](obs)
-        if pick.dim() == 4:
-            idx = int(pick.reshape(-1).argmax())
-            pick_bin, idx = divmod(idx, H * W)
-        else:
-            idx = int(pick.reshape(-1).argmax())
-            pick_bin = None
-        uv = torch.tensor([divmod(idx, W)], device=obs.device)
-        if "pick_angle" in models:
-            pick_bin = int(models["pick_angle"](obs, uv).argmax())
-        place = models["place"](obs, uv)
-        place_bin, place_idx = divmod(int(place.reshape(-1).argmax()), H * W)
-    return uv, pick_bin, divmod(place_idx, W), place_bin
-
-
 class _Agent:
-    """One agent's modules, optimiser and measurements for one size (see the module docstring)."""
+    """One agent (``etn.agents.Agent``), its optimiser and measurements for one size.
+
+    The timed calls are the agent's own ``loss`` + backward + Adam step, and ``act``: the
+    same code that ``etn train`` and the policy API run.
+    """
 
     def __init__(self, name: str, size: str, device):
         import torch
 
+        from etn.agents.agent import Agent
         from etn.models.registry import build_models
 
         self.name, self.size, self.device = name, size, device
         t0 = time.perf_counter()
-        self.models = {k: m.to(device) for k, m in build_models(name, size).items()}
+        models = build_models(name, size)
+        self.agent = Agent(pick=models["pick"], place=models["place"], angle=models.get("pick_angle")).to(device)
         self.build_s = time.perf_counter() - t0
-        self.params = [p for m in self.models.values() for p in m.parameters() if p.requires_grad]
+        self.params = [p for p in self.agent.parameters() if p.requires_grad]
         self.n_params = sum(p.numel() for p in self.params)
         self.opt = torch.optim.Adam(self.params, lr=LR)
         self.losses: list[float] = []
 
     def train_step(self, obs, labels) -> None:
-        for m in self.models.values():
-            m.train()
+        self.agent.train()
         self.opt.zero_grad(set_to_none=True)  # gradients are allocated inside the measured step
-        loss = _losses(self.models, obs, labels)
+        loss, _ = self.agent.loss(obs, labels)
         loss.backward()
         self.opt.step()
         self.losses.append(float(loss.detach()))
 
-    def act(self, obs) -> None:
-        for m in self.models.values():
-            m.eval()
-        _act(self.models, obs)
+    def act(self, obs) -> dict:
+        self.agent.eval()
+        return self.agent.act(obs)
 
 
 def _labels(batch: int, h: int, w: int, n_rotations: int, g, device):
@@ -232,12 +198,12 @@ def _labels(batch: int, h: int, w: int, n_rotations: int, g, device):
     def uv():
         return torch.stack([torch.randint(0, h, (batch,), generator=g), torch.randint(0, w, (batch,), generator=g)], 1)
 
-    return (
-        uv().to(device),
-        torch.randint(0, 18, (batch,), generator=g).to(device),
-        uv().to(device),
-        torch.randint(0, n_rotations, (batch,), generator=g).to(device),
-    )
+    return {
+        "pick_uv": uv().to(device),
+        "pick_bin": torch.randint(0, 18, (batch,), generator=g).to(device),
+        "place_uv": uv().to(device),
+        "place_bin": torch.randint(0, n_rotations, (batch,), generator=g).to(device),
+    }
 
 
 def _max_or_none(values):
@@ -398,14 +364,6 @@ def _run(sizes, agents, dev, repeats, batches, warmup, budget_s, h, w, seed, pro
     return rows
 
 
-def resolve_device(device: str = "auto") -> str:
-    import torch
-
-    if device == "auto":
-        return "cuda" if torch.cuda.is_available() else "cpu"
-    return device
-
-
 def _baseline(agent: str) -> str:
     from etn.models.registry import AGENTS
 
@@ -483,27 +441,3 @@ def main(
     if json_out is not None:
         Path(json_out).write_text(json.dumps(rows, indent=1))
     return rows
-
-
-def cli(argv: Sequence[str] | None = None) -> list[dict]:
-    """``python -m etn.bench.model [--sizes lite] [--batch 1] [--agents a,b] [--repeats 3]``."""
-    p = argparse.ArgumentParser(prog="python -m etn.bench.model", description=__doc__.split("\n")[0])
-    p.add_argument("--sizes", default="lite,default", help="comma-separated: lite,default")
-    p.add_argument("--agents", default=",".join(DEFAULT_AGENTS), help="comma-separated agent names")
-    p.add_argument("--batch", default="1,8", help="comma-separated batch sizes")
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--warmup", type=int, default=1, help="untimed calls first (training: at least 1)")
-    p.add_argument("--device", default="auto")
-    p.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
-    p.add_argument("--json", default=None, help="also write the rows to this JSON file")
-    p.add_argument("--budget", type=float, default=None, help="max seconds of timed calls per agent and phase (>= 1 call)")
-    a = p.parse_args(argv)
-    split = lambda s: [x for x in s.split(",") if x]  # noqa: E731
-    return main(
-        split(a.sizes), split(a.agents), a.device, a.repeats, [int(b) for b in split(a.batch)], a.warmup, a.json, a.budget,
-        a.threads,
-    )
-
-
-if __name__ == "__main__":
-    cli()
