@@ -287,6 +287,7 @@ def bench_converge(
     lr: float = typer.Option(DEFAULT_LR, help="Adam learning rate"),
     root: Path = typer.Option(Path("bench-converge"), help="folder for demos and runs"),
     plot: Optional[Path] = typer.Option(None, help="write the figure (PNG) here"),
+    stored: bool = typer.Option(False, "--stored", help="only print (and plot) the points already under --root"),
     device: str = typer.Option("auto"),
     workers: int = typer.Option(1, min=1, help="processes for demo generation"),
 ) -> None:
@@ -294,11 +295,15 @@ def bench_converge(
     from etn.bench import converge
 
     try:
-        points = converge.run(
-            tasks.split(","), _ints(demos, "demos"), agents.split(","), _ints(steps, "steps"),
-            _ints(seeds, "seeds"), test_episodes=test_episodes, root=root, size=size, lr=lr, device=device,
-            workers=workers,
-        )
+        if stored:
+            points = converge.stored_points(root)
+            converge.print_table(points)
+        else:
+            points = converge.run(
+                tasks.split(","), _ints(demos, "demos"), agents.split(","), _ints(steps, "steps"),
+                _ints(seeds, "seeds"), test_episodes=test_episodes, root=root, size=size, lr=lr, device=device,
+                workers=workers,
+            )
         if plot is not None:
             converge.plot(points, plot)
     except ValueError as err:

@@ -27,6 +27,7 @@ def test_tiny_grid_checkpoints_each_step_caches_and_plots(tmp_path, monkeypatch,
     monkeypatch.setattr("etn.train.train", no_training)
     assert converge.run(**kwargs) == points
 
+    assert converge.stored_points(tmp_path) == points  # read back without training
     summary = converge.summarize(points)
     assert set(summary[("block-insertion", 1, "equivariant")]) == {1, 2}
     png = converge.plot(points, tmp_path / "fig" / "converge.png")

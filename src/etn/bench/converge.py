@@ -123,6 +123,24 @@ def run(
     return points
 
 
+def stored_points(root: str | Path) -> list[ConvergePoint]:
+    """Every point already measured under ``root`` (no training, no evaluation)."""
+    points = []
+    for out in sorted((Path(root) / "runs").glob("*/")):
+        stored = _load_points(out)
+        if not stored:
+            continue
+        from etn.config import TrainConfig
+        from etn.run import config_path
+
+        config = TrainConfig.load(config_path(out))
+        for key, rec in sorted(stored.items(), key=lambda kv: int(kv[0])):
+            points.append(ConvergePoint(config.task, config.demos, config.agent, config.seed, int(key),
+                                        float(rec["reward"]), float(rec["solved"]), int(rec["episodes"]),
+                                        float(rec["train_seconds"])))
+    return points
+
+
 def _previous_seconds(stored: dict, step: int) -> float:
     earlier = [int(k) for k in stored if int(k) < step]
     return float(stored[str(max(earlier))]["train_seconds"]) if earlier else 0.0
@@ -152,7 +170,7 @@ def print_table(points: list[ConvergePoint]) -> None:
     summary = summarize(points)
     steps = sorted({p.step for p in points})
     table = Table(title="Success (mean reward on unseen test seeds, %, mean ± std over training seeds) vs SGD steps")
-    for name in ("task", "demos", "agent", "seeds"):
+    for name in ("task", "demos", "agent", "seeds"):  # seeds: the most any step has
         table.add_column(name)
     for s in steps:
         table.add_column(f"{s}", justify="right")
@@ -161,9 +179,16 @@ def print_table(points: list[ConvergePoint]) -> None:
         row = [task, str(n), agent, str(seeds)]
         for s in steps:
             v = by_step.get(s)
-            row.append("" if v is None else f"{100 * v[0]:.1f} ± {100 * v[1]:.1f}\n({v[3]:.0f} s)")
+            if v is None:
+                row.append("")
+            else:
+                n_note = "" if v[2] == seeds else f", {v[2]} seed{'s' if v[2] > 1 else ''}"
+                row.append(f"{100 * v[0]:.1f} ± {100 * v[1]:.1f}\n({v[3]:.0f} s{n_note})")
         table.add_row(*row)
-    Console().print(table)
+    console = Console()
+    if not console.is_terminal:  # a pipe or a file: do not squeeze the table to 80 columns
+        console = Console(width=170)
+    console.print(table)
 
 
 def plot(points: list[ConvergePoint], out: str | Path) -> Path:
@@ -187,7 +212,7 @@ def plot(points: list[ConvergePoint], out: str | Path) -> Path:
             std = [100 * by_step[x][1] for x in xs]
             seeds = max(by_step[x][2] for x in xs)
             line, = ax.plot(xs, mean, marker="o", label=f"{agent} ({seeds} seed{'s' if seeds > 1 else ''})")
-            ax.fill_between(xs, [m - s for m, s in zip(mean, std)], [m + s for m, s in zip(mean, std)],
+            ax.fill_between(xs, [max(0.0, m - s) for m, s in zip(mean, std)], [min(100.0, m + s) for m, s in zip(mean, std)],
                             color=line.get_color(), alpha=0.2)
         ax.set_title(f"{task}, {n} demo{'s' if n > 1 else ''}")
         ax.set_xscale("log")
@@ -195,7 +220,7 @@ def plot(points: list[ConvergePoint], out: str | Path) -> Path:
         ax.set_ylabel("success (%)")
         ax.set_ylim(-2, 102)
         ax.grid(alpha=0.3, which="both")
-        ax.legend(loc="lower right")
+        ax.legend(loc="best", fontsize="small")
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
