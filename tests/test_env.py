@@ -208,3 +208,13 @@ def test_oracle_solves_test_seeds(name):
 def test_metadata_and_renderer(env):
     assert etn_env.EtnEnv.metadata == {"render_modes": ["rgb_array"], "render_fps": 4}
     assert isinstance(env.renderer, str) and env.renderer
+
+
+def test_split_sets_the_task_mode_and_is_validated():
+    env = EtnEnv("assembling-kits", split="test")
+    try:
+        assert env.task.mode == "test"
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="split must be"):
+        EtnEnv("assembling-kits", split="validation")

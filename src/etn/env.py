@@ -66,6 +66,8 @@ class EtnEnv(gymnasium.Env):
         task: a task name from :func:`etn.tasks.task_names`.
         render_mode: ``None`` or ``"rgb_array"`` (``render()`` returns the colour heightmap).
         hz: simulation rate (Ravens' demos and tests use 480).
+        split: ``"train"`` or ``"test"``: the task's mode (as Ravens' ``task.mode``; assembling-kits
+            draws other shapes for ``"test"``). Use ``"test"`` to evaluate on test seeds.
 
     Attributes:
         task: the :class:`etn.tasks.Task`; ``world``: the :class:`etn.sim.World`.
@@ -74,11 +76,14 @@ class EtnEnv(gymnasium.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
-    def __init__(self, task: str, render_mode: str | None = None, hz: int = 480):
+    def __init__(self, task: str, render_mode: str | None = None, hz: int = 480, split: str = "train"):
+        if split not in ("train", "test"):
+            raise ValueError(f"split must be 'train' or 'test', got {split!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, "
                              f"got {render_mode!r}")
         self.task = make_task(task)
+        self.task.mode = split
         self.task_name = self.task.name
         self.max_steps = int(self.task.max_steps)
         self.render_mode = render_mode

@@ -41,9 +41,7 @@ def evaluate_agent(
 
     # The same decision path a robot uses: validate the observation, preprocess, act, decode.
     policy = Policy(agent, coder, config=None, device=device)
-    env = EtnEnv(task)
-    if hasattr(env.task, "mode"):
-        env.task.mode = "test"  # held-out objects where the task has them (assembling-kits)
+    env = EtnEnv(task, split="test")  # held-out objects where the task has them (assembling-kits)
     totals, failures = [], 0
     seeds = odd_seeds(episodes, seed_start)
     bar = tqdm(seeds, disable=not progress, desc=f"evaluate {task}", unit="ep", dynamic_ncols=True)

@@ -79,16 +79,10 @@ def format_summary(summary: dict) -> str:
 
 # --------------------------------------------------------------------------- environment
 def make_demo_env(task: str, split: str):
-    """The environment the generator uses: ``etn.env.EtnEnv(task)`` in the split's mode."""
+    """The environment the generator uses: ``etn.env.EtnEnv(task, split=split)``."""
     from etn.env import EtnEnv
 
-    env = EtnEnv(task)
-    # Ravens sets task.mode = 'test' for test episodes (assembling-kits uses other shapes).
-    inner = getattr(env, "unwrapped", env)
-    task_obj = getattr(inner, "task", None)
-    if task_obj is not None and hasattr(task_obj, "mode"):
-        task_obj.mode = split
-    return env
+    return EtnEnv(task, split=split)
 
 
 def resolve_factory(factory: str | Callable) -> Callable:
