@@ -99,20 +99,12 @@ class DatasetError(ValueError):
 
 
 def etn_version() -> str:
-    """The installed etn version (``etn.__version__``, else package metadata, else 'unknown')."""
-    try:
-        import etn
+    """The installed etn version (package metadata; ``etn.__version__`` is its one source)."""
+    from importlib.metadata import PackageNotFoundError, version
 
-        version = getattr(etn, "__version__", None)
-        if version:
-            return str(version)
-    except Exception:  # pragma: no cover - etn always importable here
-        pass
     try:
-        from importlib.metadata import version as _version
-
-        return _version("etn")
-    except Exception:
+        return version("etn")
+    except PackageNotFoundError:  # running from a source tree that was never installed
         return "unknown"
 
 
