@@ -33,7 +33,7 @@ def validate_observation(obs, pixel_size: float = geometry.PIXEL_SIZE, shape=geo
     """Raise ValueError naming the problem if ``obs`` is not a valid heightmap observation.
 
     Required keys: ``color`` uint8 (H, W, 3); ``depth`` float (H, W), heights above the
-    table in metres, each in [MIN_HEIGHT, bounds z-max + HEIGHT_MARGIN]; ``pixel_size``
+    table in metres, each in [MIN_HEIGHT, the policy's z-max + HEIGHT_MARGIN]; ``pixel_size``
     (metres per cell) and ``bounds`` ((3, 2) finite, min < max per row), both equal to the
     policy's. Implausible heights get a hint at the usual mistake (millimetres, a flipped
     sign, heights measured from the camera or the floor instead of the table).
@@ -61,7 +61,7 @@ def validate_observation(obs, pixel_size: float = geometry.PIXEL_SIZE, shape=geo
     b = _bounds(obs["bounds"])
     if not np.allclose(b[:2], np.asarray(bounds)[:2], atol=1e-6):
         raise ValueError(f"observation bounds {b.tolist()} do not match the policy's {np.asarray(bounds).tolist()}")
-    _check_heights(depth, float(b[2, 1]))
+    _check_heights(depth, float(np.asarray(bounds)[2, 1]))  # the policy's workspace, not the caller's claim
 
 
 def _pixel_size(value) -> float:
