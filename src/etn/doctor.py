@@ -18,6 +18,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from etn.io import temp_files
 from etn.run import config_path
 
 
@@ -43,10 +44,6 @@ class Diagnosis:
         return f"FAILED: {head}; {len(self.problems)} problem(s): " + "; ".join(self.problems)
 
 
-def _temp_files(folder: Path) -> list[Path]:
-    return sorted(p for p in folder.iterdir() if p.name.startswith(".") and p.name.endswith(".tmp"))
-
-
 def diagnose(path: str | Path) -> Diagnosis:
     """Verify ``path`` (a run folder or a dataset folder); see the module docstring."""
     path = Path(path)
@@ -60,7 +57,7 @@ def diagnose(path: str | Path) -> Diagnosis:
         diag = _diagnose_run(path)
     else:
         diag = _diagnose_dataset(path)
-    temps = _temp_files(path)
+    temps = temp_files(path)
     if temps:
         diag.problems.append(f"{len(temps)} temporary file(s) left by a killed writer ({temps[0].name}; "
                              "the next `etn train`/`etn demos` in this folder removes them)")

@@ -40,6 +40,30 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
+def temp_files(folder: str | Path) -> list[Path]:
+    """The hidden ``.<name>.*.tmp`` files that ``atomic_target`` writers left in ``folder`` (sorted)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.iterdir() if p.name.startswith(".") and p.name.endswith(".tmp") and p.is_file())
+
+
+def clean_temp_files(folder: str | Path) -> list[Path]:
+    """Delete the temp files of killed writers in ``folder``; returns what was removed.
+
+    Only call this while holding the folder's lock (``folder_lock``): a live writer's
+    temp file would be deleted under it.
+    """
+    removed = []
+    for entry in temp_files(folder):
+        try:
+            entry.unlink()
+            removed.append(entry)
+        except FileNotFoundError:
+            pass
+    return removed
+
+
 class FolderLocked(ValueError):
     """Another live process holds a folder's lock."""
 

@@ -26,8 +26,7 @@ from etn.agents.registry import build_agent
 from etn.checkpoint import checkpoint_name, latest_valid_checkpoint, load_checkpoint, save_checkpoint
 from etn.config import TrainConfig, resolve_device
 from etn.data.dataset import DemoDataset
-from etn.data.episodes import clean_temp_files
-from etn.io import folder_lock, warn
+from etn.io import clean_temp_files, folder_lock, warn
 from etn.run import append_metrics, config_path, tensorboard_writer, truncate_metrics
 from etn.models.preprocess import preprocess
 

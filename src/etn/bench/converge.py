@@ -95,21 +95,20 @@ def run(
                         key = str(step)
                         rec = stored.get(key)
                         if rec is None or rec.get("episodes") != test_episodes:
-                            config = TrainConfig(
-                                task=task, data=str(data), out=str(out), agent=agent, size=size, demos=n,
-                                steps=step, batch_size=batch_size, lr=lr, seed=seed, device=device,
-                                save_every=step,
-                            )
                             if rec is not None:  # re-evaluated with another number of episodes
                                 elapsed = float(rec["train_seconds"])
                             else:
+                                config = TrainConfig(
+                                    task=task, data=str(data), out=str(out), agent=agent, size=size, demos=n,
+                                    steps=step, batch_size=batch_size, lr=lr, seed=seed, device=device,
+                                    save_every=step,
+                                )
                                 summary = train(config, progress=progress)
                                 # training time from step 0: this call's loop plus the earlier points'
                                 elapsed = _previous_seconds(stored, step) + summary["seconds"]
                             net, coder, _, ckpt_step = load_agent(out, str(step), device)
                             if ckpt_step != step:
                                 raise RuntimeError(f"{out}: checkpoint for step {step} says {ckpt_step}")
-                            net.eval()
                             test = evaluate_agent(net, coder, task, test_episodes,
                                                   next(net.parameters()).device.type, progress=progress)
                             rec = {"reward": test["mean_reward"], "solved": test["solved"],
@@ -130,7 +129,6 @@ def stored_points(root: str | Path) -> list[ConvergePoint]:
         stored = _load_points(out)
         if not stored:
             continue
-        from etn.config import TrainConfig
         from etn.run import config_path
 
         config = TrainConfig.load(config_path(out))

@@ -58,6 +58,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from etn.geometry import BOUNDS, PIXEL_SIZE
+from etn.io import clean_temp_files  # noqa: F401  (part of this module's API)
 
 __all__ = [
     "FORMAT_VERSION",
@@ -121,30 +122,6 @@ def parse_filename(name: str) -> tuple[int, int] | None:
     if m is None:
         return None
     return int(m.group(1)), int(m.group(2))
-
-
-def _is_temp(name: str) -> bool:
-    return name.startswith(".") and name.endswith(".tmp")
-
-
-def clean_temp_files(folder: os.PathLike | str) -> list[Path]:
-    """Delete temp files left by killed writers in ``folder``; returns what was removed.
-
-    Only call this while no writer is active in the folder (the generator holds
-    a lock while it writes).
-    """
-    removed = []
-    folder = Path(folder)
-    if not folder.is_dir():
-        return removed
-    for entry in folder.iterdir():
-        if _is_temp(entry.name) and entry.is_file():
-            try:
-                entry.unlink()
-                removed.append(entry)
-            except FileNotFoundError:
-                pass
-    return removed
 
 
 # --------------------------------------------------------------------------- episode
