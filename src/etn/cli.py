@@ -100,6 +100,7 @@ def train(
     steps: int = typer.Option(1000, min=1, help="SGD steps in total"),
     batch_size: int = typer.Option(1, min=1, help="samples per SGD step (the paper uses 1)"),
     lr: float = typer.Option(DEFAULT_LR, help="Adam learning rate (paper: 1e-4; see docs/CONVERGENCE.md)"),
+    lr_schedule: str = typer.Option("constant", help="constant, or cosine (decays over --steps)"),
     size: str = typer.Option("lite", help="network size: lite (CPU) or default (paper)"),
     eval_every: int = typer.Option(0, min=0,
                                    help="evaluate on validation seeds (odd, from 10001) every K steps (0: never)"),
@@ -113,12 +114,12 @@ def train(
     from etn.config import TrainConfig
     from etn.train import train as run_training
 
-    config = TrainConfig(
-        task=task, data=str(data), out=str(out), agent=agent, size=size, demos=demos, steps=steps,
-        batch_size=batch_size, lr=lr, augment=augment, seed=seed, device=device,
-        eval_every=eval_every, eval_episodes=eval_episodes, save_every=save_every,
-    )
     try:
+        config = TrainConfig(
+            task=task, data=str(data), out=str(out), agent=agent, size=size, demos=demos, steps=steps,
+            batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, augment=augment, seed=seed, device=device,
+            eval_every=eval_every, eval_episodes=eval_episodes, save_every=save_every,
+        )
         result = run_training(config)
     except ValueError as err:
         _fail(str(err))
@@ -256,6 +257,8 @@ def bench_learn(
     eval_episodes: int = typer.Option(20, min=1, help="validation episodes per periodic evaluation"),
     test_episodes: int = typer.Option(100, min=1, help="test episodes for the best checkpoint"),
     batch_size: int = typer.Option(1, min=1),
+    lr: float = typer.Option(DEFAULT_LR, help="Adam learning rate"),
+    lr_schedule: str = typer.Option("constant", help="constant, or cosine (decays over --steps)"),
     size: str = typer.Option("lite", help="network size"),
     root: Path = typer.Option(Path("bench-learn"), help="folder for demos and runs"),
     seed: int = typer.Option(0),
@@ -268,7 +271,7 @@ def bench_learn(
     try:
         cells = run(tasks.split(","), [int(d) for d in demos.split(",")], agents.split(","), steps, eval_every,
                     eval_episodes, test_episodes=test_episodes, root=root, batch_size=batch_size, size=size, seed=seed, device=device,
-                    workers=workers)
+                    workers=workers, lr=lr, lr_schedule=lr_schedule)
     except ValueError as err:
         _fail(str(err))
     _emit(command="bench-learn", cells=len(cells),

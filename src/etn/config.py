@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -12,6 +13,11 @@ from pathlib import Path
 #: with 1 demo (lite, docs/CONVERGENCE.md) 1e-3 reached 100% of the test seeds after 10 SGD
 #: steps where 1e-4 had 0% (3e-4: 70%), and the Transporter baseline trains at the same rate.
 DEFAULT_LR = 1e-3
+
+#: learning-rate schedules over a run's ``steps``: "constant", or "cosine" (from ``lr`` at
+#: step 1 down to ``lr * COSINE_FLOOR`` at the last step)
+LR_SCHEDULES = ("constant", "cosine")
+COSINE_FLOOR = 0.01
 
 
 @dataclass
@@ -31,6 +37,7 @@ class TrainConfig:
     steps: int = 1000
     batch_size: int = 1
     lr: float = DEFAULT_LR
+    lr_schedule: str = "constant"
     augment: bool = True
     seed: int = 0
     device: str = "auto"
@@ -47,6 +54,17 @@ class TrainConfig:
 
     #: fields that may differ when a run is resumed (they do not change the model or data)
     RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "eval_seed_start", "save_every", "device", "out")
+
+    def __post_init__(self) -> None:
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
+
+    def lr_at(self, step: int) -> float:
+        """Adam's learning rate for SGD step ``step`` (1-based) of this run."""
+        if self.lr_schedule == "constant" or self.steps <= 1:
+            return self.lr
+        progress = min(max(step - 1, 0) / (self.steps - 1), 1.0)
+        return self.lr * (COSINE_FLOOR + (1 - COSINE_FLOOR) * 0.5 * (1 + math.cos(math.pi * progress)))
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -76,7 +94,9 @@ class TrainConfig:
     def differences(self, other: "TrainConfig") -> list[str]:
         """Fields (other than the resumable ones) whose values differ."""
         a, b = self.to_dict(), other.to_dict()
-        return [k for k in a if k not in self.RESUMABLE_CHANGES and a[k] != b[k]]
+        # a schedule over the run's length makes its length part of the run
+        resumable = [k for k in self.RESUMABLE_CHANGES if not (k == "steps" and self.lr_schedule != "constant")]
+        return [k for k in a if k not in resumable and a[k] != b[k]]
 
 
 def resolve_device(device: str) -> str:

@@ -101,6 +101,8 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress) -
         loss, metrics = agent.loss(obs, labels)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        for group in optimizer.param_groups:
+            group["lr"] = config.lr_at(step)
         optimizer.step()
         last_loss = float(loss.detach())
         bar.update(1)

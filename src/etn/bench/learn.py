@@ -18,7 +18,7 @@ import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
-from etn.config import TrainConfig
+from etn.config import DEFAULT_LR, TrainConfig
 from etn.io import atomic_write_text
 
 #: A finished cell's result, kept in its run folder so that re-running the benchmark
@@ -73,6 +73,8 @@ def run(
     seed: int = 0,
     device: str = "auto",
     workers: int = 1,
+    lr: float = DEFAULT_LR,
+    lr_schedule: str = "constant",
 ) -> list[LearnCell]:
     from etn.evaluate import evaluate_agent
     from etn.policy import load_agent
@@ -80,16 +82,18 @@ def run(
     from etn.train import train
 
     root = Path(root)
+    # runs with other settings than the defaults get their own folders
+    settings = ("" if lr == DEFAULT_LR else f"-lr{lr:g}") + ("" if lr_schedule == "constant" else f"-{lr_schedule}")
     cells: list[LearnCell] = []
     for task in tasks:
         data = ensure_demos(task, max(demos), root / "data", workers=workers)
         for n in demos:
             for agent in agents:
-                out = root / "runs" / f"{task}-{agent}-{n}demos-{steps}steps-s{seed}"
+                out = root / "runs" / f"{task}-{agent}-{n}demos-{steps}steps-s{seed}{settings}"
                 config = TrainConfig(
                     task=task, data=str(data), out=str(out), agent=agent, size=size, demos=n, steps=steps,
-                    batch_size=batch_size, seed=seed, device=device, eval_every=eval_every,
-                    eval_episodes=eval_episodes,
+                    batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, seed=seed, device=device,
+                    eval_every=eval_every, eval_episodes=eval_episodes,
                 )
                 cell = _cached_cell(out, test_episodes)
                 if cell is None:
