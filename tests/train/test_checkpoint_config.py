@@ -71,3 +71,20 @@ def test_config_round_trip_and_differences(tmp_path):
     assert c.differences(d) == ["demos"]
     with pytest.raises(ValueError, match="unknown config fields: bogus"):
         TrainConfig.from_dict({**c.to_dict(), "bogus": 1})
+
+
+def test_cosine_schedule_decays_from_lr_to_its_floor_and_fixes_the_run_length():
+    from etn.config import COSINE_FLOOR
+
+    c = TrainConfig(task="block-insertion", data="d", out="o", steps=101, lr=1e-3, lr_schedule="cosine")
+    rates = [c.lr_at(step) for step in range(1, 102)]
+    assert rates[0] == pytest.approx(1e-3)
+    assert rates[50] == pytest.approx(1e-3 * (1 + COSINE_FLOOR) / 2)
+    assert rates[-1] == pytest.approx(1e-3 * COSINE_FLOOR)
+    assert all(a > b for a, b in zip(rates, rates[1:]))
+    constant = TrainConfig(task="block-insertion", data="d", out="o", steps=101, lr=1e-3)
+    assert {constant.lr_at(step) for step in (1, 50, 101)} == {1e-3}
+    longer = TrainConfig(**{**c.to_dict(), "steps": 200})
+    assert c.differences(longer) == ["steps"]  # the schedule is stretched over the run's length
+    with pytest.raises(ValueError, match="lr_schedule must be one of constant, cosine"):
+        TrainConfig(task="block-insertion", data="d", out="o", lr_schedule="linear")
