@@ -110,10 +110,8 @@ def test_theta_is_wrapped():
 
 
 def test_failed_motion_ends_the_episode(env, monkeypatch):
-    from etn.sim import primitives
-
     env.reset(seed=1)
-    monkeypatch.setattr(primitives, "pick_place", lambda world, pick, place: (False, "timeout"))
+    monkeypatch.setattr(env.task, "primitive", lambda world, pick, place: (False, "timeout"))
     obs, reward, terminated, truncated, info = env.step(GOOD)
     assert (reward, terminated, truncated, info["failure"]) == (0.0, True, False, "timeout")
     assert env.observation_space.contains(obs) and info["step"] == 1 and "motion" not in info
@@ -122,16 +120,14 @@ def test_failed_motion_ends_the_episode(env, monkeypatch):
         raise RuntimeError("IK exploded")
 
     env.reset(seed=1)
-    monkeypatch.setattr(primitives, "pick_place", boom)
+    monkeypatch.setattr(env.task, "primitive", boom)
     _, reward, terminated, _, info = env.step(GOOD)
     assert reward == 0.0 and terminated and "IK exploded" in info["failure"]
 
 
 def test_truncation_at_max_steps(env, monkeypatch):
-    from etn.sim import primitives
-
     env.reset(seed=1)
-    monkeypatch.setattr(primitives, "pick_place", lambda world, pick, place: (True, "done"))
+    monkeypatch.setattr(env.task, "primitive", lambda world, pick, place: (True, "done"))
     results = [env.step(GOOD) for _ in range(env.max_steps)]
     flags = [r[2:4] for r in results]
     assert flags == [(False, False)] * (env.max_steps - 1) + [(False, True)]

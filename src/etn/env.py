@@ -31,7 +31,6 @@ Gymnasium ids ``etn/<TaskName>-v0`` (e.g. ``etn/BlockInsertion-v0``) are registe
 
 from __future__ import annotations
 
-import importlib
 import math
 import re
 from collections.abc import Mapping
@@ -179,12 +178,8 @@ class EtnEnv(gymnasium.Env):
 
     def _run_primitive(self, pick, place) -> tuple[bool, str]:
         """Run the task's primitive: (ok, what happened or why it failed)."""
-        from etn.sim import primitives
-
         try:
-            module, _, name = self.task.primitive.rpartition(":")  # "name" or "module:name"
-            primitive = getattr(importlib.import_module(module) if module else primitives, name)
-            ok, reason = primitive(self.world, pick, place)
+            ok, reason = self.task.primitive(self.world, pick, place)
         except Exception as err:  # a broken motion must end the episode, not the caller
             return False, f"{type(err).__name__}: {err}"
         return bool(ok), str(reason or ("done" if ok else "motion failed"))

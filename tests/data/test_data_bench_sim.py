@@ -10,7 +10,7 @@ import pytest
 from rich.console import Console
 
 from etn.bench import sim
-from etn.data.demos import format_summary
+from etn.io import summary_line
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # for data_fake_env, any import mode
 import data_fake_env  # noqa: E402
@@ -29,5 +29,5 @@ def test_bench_sim_numbers_and_table():
     sim.print_result(result, console=Console(file=buf, width=100))
     text = buf.getvalue()
     assert "episodes / s" in text and "success rate" in text and "66.7%" in text
-    line = format_summary({k: v for k, v in result.items() if not isinstance(v, list)})
+    line = summary_line({k: v for k, v in result.items() if not isinstance(v, list)})
     assert line.startswith("task=fake-task episodes=6 seed_start=1 episodes_per_s=")

@@ -22,6 +22,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # for data_fake_
 import data_fake_env  # noqa: E402
 from etn.data import demos
 from etn.data.episodes import DatasetError, EpisodeDir, load_episode
+from etn.io import summary_line
 
 FAKE = data_fake_env.make
 FAKE_SEEDS = [0, 2, 6, 8, 12, 14]  # train seeds 4, 10 fail in the fake env
@@ -47,7 +48,7 @@ def test_single_run_seeds_and_ledger(tmp_path):
     assert summary["episodes"] == 4 and summary["new"] == 4 and summary["attempted"] == 5
     assert summary["failed"] == 1 and summary["first_seed"] == 0 and summary["last_seed"] == 8
     assert "task" not in summary and "split" not in summary  # the CLI passes those itself
-    line = demos.format_summary(summary)
+    line = summary_line(summary)
     assert line.startswith(f"out={tmp_path} episodes=4 new=4 attempted=5 failed=1") and "\n" not in line
     ledger = json.loads((tmp_path / "ledger.json").read_text())
     assert ledger["next_seed"] == 10 and ledger["failed_seeds"] == [4]

@@ -8,7 +8,7 @@ import pytest
 from etn.sim import World, box
 from etn.sim import grasp as grasp_module
 from etn.sim.grasp import grasp_place, plan_grasp
-from etn.sim.primitives import TRAVEL_Z
+from etn.sim.moves import TRAVEL_Z
 
 
 @pytest.fixture(scope="module")

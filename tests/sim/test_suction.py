@@ -7,7 +7,7 @@ import pytest
 
 from etn.sim import World, box
 from etn.sim import camera
-from etn.sim.primitives import RETREAT, TRAVEL_Z
+from etn.sim.moves import RETREAT, TRAVEL_Z
 
 
 @pytest.fixture(scope="module")

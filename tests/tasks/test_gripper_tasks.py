@@ -8,6 +8,7 @@ import pytest
 
 from etn.agents.actions import ActionCoder
 from etn.env import EtnEnv
+from etn.sim.grasp import grasp_place
 from etn.tasks import make_task, task_names
 from etn.tasks.base import planar_pose
 
@@ -20,7 +21,7 @@ def test_registered_as_gripper_variants():
         task = make_task(name)
         suction = make_task(name[:-len("-gripper")])
         assert name in task_names() and task.name == name
-        assert task.effector == "gripper" and task.primitive == "etn.sim.grasp:grasp_place"
+        assert task.effector == "gripper" and task.primitive is grasp_place
         assert isinstance(task, type(suction)) and task.max_steps == suction.max_steps
 
 

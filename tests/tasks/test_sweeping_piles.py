@@ -11,7 +11,7 @@ import pytest
 from tasks_helpers import body_poses, build, scene_world, teleport
 
 from etn import geometry
-from etn.sim.push import END_BACK, START_BACK
+from etn.sim.push import END_BACK, START_BACK, push
 from etn.tasks import make_task, task_class
 from etn.tasks.base import Task
 from etn.tasks.sweeping_piles import CUBE_GAP, N_CUBES, PILE_X, PILE_Y, ZONE_SIZE, SweepingPiles, in_zone, plan_push
@@ -29,7 +29,7 @@ def world():
 def test_task_declares_spatula_and_push():
     task = make_task("sweeping-piles")
     assert type(task) is task_class("sweeping-piles") is SweepingPiles
-    assert task.max_steps == 20 and task.effector == "spatula" and task.primitive == "etn.sim.push:push"
+    assert task.max_steps == 20 and task.effector == "spatula" and task.primitive is push
 
 
 def test_scene_is_seeded_and_as_in_ravens(world):

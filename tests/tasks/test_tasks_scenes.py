@@ -9,6 +9,9 @@ import pytest
 from tasks_helpers import body_poses, build, scene_world
 
 from etn.sim import shapes
+from etn.sim.drag import pick_drag
+from etn.sim.primitives import pick_place
+from etn.sim.push import push
 from etn.tasks import TASKS, make_task, task_class, task_names
 from etn.tasks.base import Task, footprint_radius
 
@@ -36,12 +39,11 @@ def test_registry_names_and_limits():
     assert limits == {"block-insertion": 3, "place-red-in-green": 10, "align-box-corner": 3,
                       "stack-block-pyramid": 12, "towers-of-hanoi": 14, "assembling-kits": 10, "packing-boxes": 20,
                       "palletizing-boxes": 30, "manipulating-rope": 20, "sweeping-piles": 20}
-    special = {"manipulating-rope": ("suction", "etn.sim.drag:pick_drag"),
-               "sweeping-piles": ("spatula", "etn.sim.push:push")}
+    special = {"manipulating-rope": ("suction", pick_drag), "sweeping-piles": ("spatula", push)}
     for name in ravens:
         task = make_task(name)
         assert isinstance(task, Task) and task.name == name and type(task) is task_class(name)
-        assert (task.effector, task.primitive) == special.get(name, ("suction", "pick_place"))
+        assert (task.effector, task.primitive) == special.get(name, ("suction", pick_place))
     assert set(TASKS) == set(ALL)
 
 

@@ -79,9 +79,12 @@ from typing import Callable
 
 import numpy as np
 
-from etn.data.demos import DEFAULT_ENV_FACTORY, SUCCESS_THRESHOLD, format_summary, resolve_factory, run_episode
+from etn.data.demos import DEFAULT_ENV_FACTORY, SUCCESS_THRESHOLD, resolve_factory, run_episode
+from etn.sim import moves
+from etn.sim import push as our_push
+from etn.sim.drag import pick_drag
 
-__all__ = ["run", "print_result", "format_summary", "RavensModel", "ravens_model_episode"]
+__all__ = ["run", "print_result", "RavensModel", "ravens_model_episode"]
 
 #: Ravens' agent cameras (``cameras.RealSenseD415``): position (m) and Euler angles (rad).
 RAVENS_CAMERAS = (
@@ -102,7 +105,7 @@ RAVENS_SPEED = 0.01
 RAVENS_DELTA = 0.001
 #: Ravens' ``PickPlace(height, speed)`` per task primitive where it is not the default
 #: (manipulating-rope: ``PickPlace(height=0.02, speed=0.001)``, our ``pick_drag``).
-RAVENS_PICK_PLACE_ARGS = {"etn.sim.drag:pick_drag": (0.02, 0.001)}
+RAVENS_PICK_PLACE_ARGS = {pick_drag: (0.02, 0.001)}
 #: PyBullet's default solver iterations and contact-breaking threshold (m), which Ravens keeps.
 RAVENS_SOLVER_ITERATIONS = 50
 RAVENS_CONTACT_THRESHOLD = 0.02
@@ -142,7 +145,7 @@ def run(task: str = "block-insertion", episodes: int = 20, seed_start: int = 1, 
     ``ravens_episodes``: how many of the seeds (the first ones) also get a modelled Ravens
     episode, each right after ours (default ``min(episodes, 5)``; 0 turns the model off).
 
-    ``format_summary({k: v for k, v in result.items() if not isinstance(v, list)})`` gives the
+    ``etn.io.summary_line({k: v for k, v in result.items() if not isinstance(v, list)})`` gives the
     one line ``task=block-insertion episodes=20 seed_start=1 episodes_per_s=2.1 ...``.
     """
     episodes = int(episodes)
@@ -372,13 +375,12 @@ class RavensModel:
         """Ravens' ``PickPlace(height, speed).__call__`` with picks/places (x, y, theta); True on a
         timeout. As in Ravens, ``height`` and ``speed`` set the lift after the grasp and the
         carry and descent to the place; the approach and the retreats keep 0.32 m and 0.01."""
-        from etn.sim import primitives
 
         world, cup = self.world, self.cup
         (px, py, pt), (qx, qy, qt) = pick, place
-        pick_yaw, place_yaw = primitives._hand_yaws(self.robot, (px, py), pt, (qx, qy), qt)
+        pick_yaw, place_yaw = moves.hand_yaws(self.robot, (px, py), pt, (qx, qy), qt)
         # Ravens' pick pose is at the height the heightmap reads there (the top surface).
-        top = float(primitives._surfaces(world, primitives._disc((px, py), cup.RADIUS), top=1.0).max())
+        top = float(moves.surfaces(world, moves.disc((px, py), cup.RADIUS), top=1.0).max())
         prepick = np.array([px, py, top + 0.32])
         timeout = self.movep(self.tool_pose(prepick, pick_yaw))
         target = prepick.copy()
@@ -396,7 +398,7 @@ class RavensModel:
             lo, _ = world.p.getAABB(cup.held_id)
             tip, _, _ = self.robot.tip_pose()
             hang = max(0.0, float(tip[2] - lo[2]))
-            below = float(primitives._surfaces(world, primitives._disc((qx, qy), 0.005), top=1.0).max())
+            below = float(moves.surfaces(world, moves.disc((qx, qy), 0.005), top=1.0).max())
             place_z = below + hang / 2  # Ravens' place pose: the object's centre on its target
             target = np.array([qx, qy, place_z + height])
             for _ in range(RAVENS_MAX_DESCENT):
@@ -421,12 +423,11 @@ class RavensModel:
         the cubes as ours does; the schedule is Ravens': ``movep`` to 0.31 m above the
         start, ``movep`` down to it, one ``movep`` at speed 0.003 per 1 cm of the push
         and one to its end, then ``movep`` to 0.31 m above the end."""
-        from etn.sim import push as our_push
 
         pos0, pos1, u = our_push.push_line(pick[:2], place[:2])
         if u is None:
             return False
-        yaw = our_push._hand_yaw(self.robot, pos0, pos1, u)
+        yaw = our_push.hand_yaw(self.robot, pos0, pos1, u)
         z = our_push.PUSH_Z
         timeout = self.movep(self.tool_pose((pos0[0], pos0[1], RAVENS_PUSH_HEIGHT), yaw))
         timeout |= self.movep(self.tool_pose((pos0[0], pos0[1], z), yaw))
@@ -488,7 +489,7 @@ def _model_episode(inner, world, task, max_actions) -> dict:
             break
         pick, place = parse_action(action)
         t0 = time.perf_counter()
-        if task.primitive == "etn.sim.push:push":
+        if task.primitive is our_push.push:
             timeout = model.push(pick, place)
         else:
             timeout = model.pick_place(pick, place, *RAVENS_PICK_PLACE_ARGS.get(task.primitive, ()))

@@ -52,7 +52,7 @@ from etn.data.episodes import (
     save_episode,
 )
 
-__all__ = ["SPLITS", "SUCCESS_THRESHOLD", "generate", "run_episode", "split_seeds", "format_summary", "resolve_factory",
+__all__ = ["SPLITS", "SUCCESS_THRESHOLD", "generate", "run_episode", "split_seeds", "resolve_factory",
            "read_ledger"]
 
 #: First seed and seed step of each split (Ravens: train even, test odd).
@@ -70,11 +70,6 @@ def split_seeds(split: str) -> tuple[int, int]:
     if split not in SPLITS:
         raise ValueError(f"split must be one of {sorted(SPLITS)}, got {split!r}")
     return SPLITS[split]
-
-
-def format_summary(summary: dict) -> str:
-    """One line ``key=value ...`` of a summary dict (floats with 4 significant digits)."""
-    return summary_line(summary)
 
 
 # --------------------------------------------------------------------------- environment
@@ -326,7 +321,7 @@ def generate(task: str, split: str, episodes: int, out: os.PathLike | str, worke
         A flat summary dict (no task/split keys; the caller has them), e.g.
         ``{"out": "demos/x", "episodes": 4, "new": 2, "attempted": 2, "failed": 0,
         "first_seed": 4, "last_seed": 6, "next_seed": 8, "seconds": 1.2,
-        "demos_per_s": 1.7, "workers": 1}``; ``format_summary(summary)`` turns it into
+        "demos_per_s": 1.7, "workers": 1}``; ``etn.io.summary_line(summary)`` turns it into
         the one line ``out=demos/x episodes=4 new=2 attempted=2 failed=0 ...``.
         ``first_seed``/``last_seed`` are the seeds tried in this call (-1 if none).
 

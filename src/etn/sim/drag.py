@@ -3,7 +3,7 @@
 ``pick_drag(world, pick=(x, y, theta), place=(x, y, theta)) -> (ok, reason)``, like
 ``etn.sim.primitives.pick_place``:
 
-1. Approach and grasp as the suction primitive does (``primitives._approach``: over at
+1. Approach and grasp as the suction primitive does (``etn.sim.moves.approach``: over at
    the lowest height clear of the scene, down until the cup touches a bead).
 2. One motion, its corners rounded by ``BLEND`` arcs: lift the bead only ``LIFT``
    above where it was grasped, drag it at that height at ``DRAG_SPEED`` to the place
@@ -13,13 +13,13 @@
    its neighbours touch it from the sides all the time, so "any contact" would not do).
 3. Release and rise ``RETREAT`` above the place. The arm is hidden from the heightmap
    camera, and nothing in a rope scene stands higher than a few beads, so the tool
-   does not go up to ``primitives.TRAVEL_Z``; the next approach starts from there.
+   does not go up to ``moves.TRAVEL_Z``; the next approach starts from there.
 """
 
 from __future__ import annotations
 
 from etn.geometry import wrap_angle as _wrap
-from etn.sim import primitives
+from etn.sim import moves
 
 #: Height (m) of the drag above the grasp, and its speed (m/s); faster drags were seen to
 #: fling the rope's tail (29 of 30 test seeds solved at 0.35 m/s, 30 of 30 at 0.25).
@@ -49,14 +49,14 @@ def pick_drag(world, pick, place) -> tuple[bool, str]:
 
     def fail(reason: str) -> tuple[bool, str]:
         cup.release()
-        primitives._retreat(robot)
+        moves.retreat(robot)
         return False, reason
 
     def rise(xy, yaw) -> tuple[bool, str]:
-        height = primitives._retreat_height(robot, RETREAT)
+        height = moves.retreat_height(robot, RETREAT)
         return robot.move_tip((xy[0], xy[1], height), yaw, max_steps=MOVE_BUDGET)
 
-    ok, reason = primitives._approach(world, (px, py), pick_yaw)
+    ok, reason = moves.approach(world, (px, py), pick_yaw)
     if not ok:
         return fail(f"pick: {reason}")
     cup.activate()

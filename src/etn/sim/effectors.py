@@ -74,7 +74,7 @@ class MountedTool(Effector):
         part of the robot (not a scene object, hidden from the camera, no arm collisions)."""
         p, robot, world = self.p, self.robot, self.world
         self.tool_body = body
-        world._kinds.pop(body, None)
+        world.forget_body(body)
         world.camera_hidden_ids.append(body)
         # The tool overlaps the hand's housing: never collide with the arm.
         for link in range(-1, p.getNumJoints(robot.body)):

@@ -20,7 +20,7 @@ Sequence
 3. Close: the fingers squeeze until they stall. If no rigid body is between both fingers
    (:meth:`ParallelGripper.check_grasp`), open, rise to ``TRAVEL_Z``:
    ``(True, "nothing grasped")``.
-4. Carry (``etn.sim.primitives._carry``): lift, transfer turning the object, and lower it
+4. Carry (``etn.sim.moves.carry``): lift, transfer turning the object, and lower it
    until it (or the gripper) touches something, the fingertips never below ``FLOOR_CLEARANCE``
    above what lies under the closed fingers or the palm at the place (over a fixture's
    walls, the object is let go from there and drops in). Transfer heights keep the whole
@@ -40,8 +40,9 @@ import numpy as np
 
 from etn.sim.gripper import (FINGER_HALF_WIDTH, FINGER_THICKNESS, MAX_OPENING, PAD_OFFSET, PALM_HALF,
                              PALM_HEIGHT, ParallelGripper)
-from etn.sim.primitives import (BLEND, CONTACT_SPEED, MOVE_BUDGET, REACH_MARGIN, TRAVEL_Z, WRIST_MARGIN,
-                                _carry, _column_path, _disc, _retreat, _surfaces, _travel_height, _wrap)
+from etn.geometry import wrap_angle as _wrap
+from etn.sim.moves import (BLEND, CONTACT_SPEED, MOVE_BUDGET, REACH_MARGIN, TRAVEL_Z, WRIST_MARGIN, carry,
+                           column_path, disc, retreat, surfaces, travel_height)
 
 #: Fingertips go this far (m) below the object's top.
 GRASP_DEPTH = 0.02
@@ -123,20 +124,20 @@ def plan_grasp(world, xy, yaw: float) -> dict:
     fingers is in the way).
     """
     xy = np.asarray(xy, dtype=np.float64)
-    top = float(_surfaces(world, _disc(xy, TOP_RADIUS), top=TRAVEL_Z).max())
+    top = float(surfaces(world, disc(xy, TOP_RADIUS), top=TRAVEL_Z).max())
     depth_z = max(top - GRASP_DEPTH, FLOOR_CLEARANCE)
     # The object's extent along the closing line: out to where the surface drops below depth_z.
     reach = MAX_OPENING + PAD_OFFSET
     s = np.arange(EDGE_SPACING, reach + EDGE_SPACING, EDGE_SPACING)
     d = closing_direction(yaw)
     line = np.concatenate([xy + s[:, None] * d, xy - s[:, None] * d])
-    heights = _surfaces(world, line, top=TRAVEL_Z).reshape(2, -1)
+    heights = surfaces(world, line, top=TRAVEL_Z).reshape(2, -1)
     extent = 0.0
     for side in heights:
         low = np.flatnonzero(side < depth_z)
         extent = max(extent, float(s[low[0]]) if len(low) else reach)
     opening = float(np.clip(extent - PAD_OFFSET + OPEN_MARGIN, 0.0, MAX_OPENING))
-    floor = tool_floor(lambda pts: _surfaces(world, pts, top=TRAVEL_Z), xy, yaw, opening)
+    floor = tool_floor(lambda pts: surfaces(world, pts, top=TRAVEL_Z), xy, yaw, opening)
     return {"top": top, "depth_z": depth_z, "opening": opening, "floor": floor,
             "tip_z": max(depth_z, floor + FLOOR_CLEARANCE)}
 
@@ -183,7 +184,7 @@ def grasp_place(world, pick, place) -> tuple[bool, str]:
     def let_go_and_rise(reason: str, ok: bool = False) -> tuple[bool, str]:
         grip.release()
         grip.move_fingers(grip.target_opening)
-        _retreat(robot)
+        retreat(robot)
         return ok, reason
 
     plan = plan_grasp(world, (px, py), pick_yaw)
@@ -196,8 +197,8 @@ def grasp_place(world, pick, place) -> tuple[bool, str]:
         ok, reason = robot.move_tip((px, py, TRAVEL_Z), pick_yaw, max_steps=MOVE_BUDGET)
         return (True, "nothing grasped") if ok else (False, f"lift: {reason}")
     opening = grip.opening()
-    floor = tool_floor(lambda pts: _surfaces(world, pts, top=TRAVEL_Z), (qx, qy), place_yaw, opening)
-    ok, reason = _carry(world, (px, py), pick_yaw, (qx, qy), place_yaw, floor=floor + FLOOR_CLEARANCE,
+    floor = tool_floor(lambda pts: surfaces(world, pts, top=TRAVEL_Z), (qx, qy), place_yaw, opening)
+    ok, reason = carry(world, (px, py), pick_yaw, (qx, qy), place_yaw, floor=floor + FLOOR_CLEARANCE,
                         min_reach=tool_reach(opening), motion=CARRY_MOTION)
     if not ok:
         return let_go_and_rise(f"place: {reason}")
@@ -223,8 +224,8 @@ def _approach(world, xy, yaw: float, plan: dict) -> tuple[bool, str]:
     start, start_yaw, _ = robot.path_start()
     above = max(plan["top"], plan["floor"]) + APPROACH_GAP
     reach = tool_reach(max(plan["opening"], grip.opening()))
-    travel = _travel_height(world, start[:2], xy, reach, hang=0.0, lowest=above)
-    points, yaws, _ = _column_path(start, start_yaw, xy, yaw, travel, above, above)
+    travel = travel_height(world, start[:2], xy, reach, hang=0.0, lowest=above)
+    points, yaws, _ = column_path(start, start_yaw, xy, yaw, travel, above, above)
     ok, reason = robot.move_path(points[:-1], yaws[:-1], blend=BLEND, max_steps=2 * MOVE_BUDGET)
     if not ok:
         return False, reason

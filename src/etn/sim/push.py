@@ -42,7 +42,7 @@ import numpy as np
 
 from etn import geometry
 from etn.geometry import wrap_angle as _wrap
-from etn.sim.primitives import BLEND, MOVE_BUDGET, WRIST_MARGIN
+from etn.sim.moves import BLEND, MOVE_BUDGET, WRIST_MARGIN
 
 #: Tool-tip height (m) of the final retreat (see the module docstring).
 TRAVEL_Z = 0.08
@@ -84,7 +84,7 @@ def push(world, pick, place) -> tuple[bool, str]:
         pos0, pos1, u = push_line(start, end)
         if u is None:
             return True, "too short to push"
-        yaw = _hand_yaw(robot, pos0, pos1, u)
+        yaw = hand_yaw(robot, pos0, pos1, u)
         for name, xy in (("start", pos0), ("end", pos1)):
             # The robot reaches the whole workspace (etn.sim.robot); check other points.
             if not geometry.in_workspace(xy) and not robot.reachable((xy[0], xy[1], PUSH_Z), yaw):
@@ -124,7 +124,7 @@ def _room_behind(xy, u) -> float:
     return max(0.0, room)
 
 
-def _hand_yaw(robot, pos0, pos1, u) -> float:
+def hand_yaw(robot, pos0, pos1, u) -> float:
     """Hand yaw making the blade face ``u``: of ``theta`` and ``theta + pi`` (the blade is
     symmetric) the one that turns the wrist (j7) least from where it is, among those
     whose j7 stays ``WRIST_MARGIN`` inside its limits along the push; else the one whose

@@ -132,7 +132,7 @@ class Panda:
         self.pedestal = make_body(
             world, [Box((0.16, 0.14, bz / 2))], (bx - 0.05, by, bz / 2),
             color=(0.6, 0.6, 0.6, 1), fixed=True)
-        world._kinds.pop(self.pedestal, None)  # robot infrastructure, not a scene object
+        world.forget_body(self.pedestal)  # robot infrastructure, not a scene object
         self.body = p.loadURDF(URDF, BASE_POSITION, useFixedBase=True, globalScaling=SCALE)
         # The IK copy lives in its own client; pass one in to reuse it across resets.
         self.kin = kinematics or ArmKinematics(URDF, BASE_POSITION, SCALE, HAND_LINK,

@@ -14,12 +14,14 @@ time, so results do not depend on machine speed.
 
 from __future__ import annotations
 
-import importlib
-
 import numpy as np
 import pybullet
 import pybullet_data
+
 from etn.sim._quiet import quiet_client
+from etn.sim.effectors import Effector, Suction
+from etn.sim.gripper import ParallelGripper
+from etn.sim.spatula import Spatula
 
 #: Body kinds accepted by :meth:`World.add_body`.
 KINDS = ("rigid", "fixed", "deformable")
@@ -44,13 +46,8 @@ CONTACT_THRESHOLD = 0.005
 DEFAULT_SOLVER_ITERATIONS = 50
 
 
-#: Effector name (a task's ``effector``) -> "module:Class" of its
-#: :class:`etn.sim.effectors.Effector`, imported when a world is built.
-EFFECTORS: dict[str, str] = {
-    "suction": "etn.sim.effectors:Suction",
-    "gripper": "etn.sim.gripper:ParallelGripper",
-    "spatula": "etn.sim.spatula:Spatula",
-}
+#: Effector name (a task's ``effector``) -> its :class:`etn.sim.effectors.Effector` class.
+EFFECTORS: dict[str, type[Effector]] = {"suction": Suction, "gripper": ParallelGripper, "spatula": Spatula}
 
 
 class World:
@@ -86,10 +83,7 @@ class World:
         self.hz = int(hz)
         self.solver_iterations = None if solver_iterations is None else int(solver_iterations)
         self.effector_name = effector
-        self._effector_class = None
-        if effector is not None:
-            module, _, cls = EFFECTORS[effector].partition(":")
-            self._effector_class = getattr(importlib.import_module(module), cls)
+        self._effector_class = None if effector is None else EFFECTORS[effector]
         self.p = quiet_client()
         self.p.setAdditionalSearchPath(pybullet_data.getDataPath())
         self.robot = None
@@ -216,6 +210,11 @@ class World:
             raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
         self._kinds[int(body_id)] = kind
         return int(body_id)
+
+    def forget_body(self, body_id: int) -> None:
+        """Stop treating ``body_id`` as a scene object (a part of the robot or its tool: not
+        waited on by :meth:`settle`, not picked, not reported); unknown ids are ignored."""
+        self._kinds.pop(int(body_id), None)
 
     def kind(self, body_id: int) -> str | None:
         """The registered kind of ``body_id``, or ``None`` if it is not registered."""

@@ -25,6 +25,7 @@ from scipy import ndimage
 
 from etn import geometry
 from etn.sim.objects import Box, Cylinder
+from etn.sim.primitives import pick_place
 
 #: Ravens' default tolerances: 1 cm in xy, 15 degrees in yaw.
 POS_EPS = 0.01
@@ -164,7 +165,8 @@ class Task:
     name = "task"
     max_steps = 10
     effector = "suction"
-    primitive = "pick_place"
+    #: the motion primitive, ``(world, pick, place) -> (ok, reason)``: the suction pick-and-place
+    primitive = staticmethod(pick_place)
     #: PyBullet solver iterations per step for this task's world (None: PyBullet's 50).
     solver_iterations: int | None = None
     #: "train" or "test": for tasks whose assets differ by split; only assembling-kits

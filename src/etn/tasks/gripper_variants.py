@@ -29,7 +29,7 @@ import numpy as np
 from etn import geometry
 from etn.sim import shapes
 from etn.sim.gripper import PAD_OFFSET
-from etn.sim.grasp import FLOOR_CLEARANCE, plan_grasp, tool_floor
+from etn.sim.grasp import FLOOR_CLEARANCE, grasp_place, plan_grasp, tool_floor
 from etn.tasks.align_box_corner import AlignBoxCorner
 from etn.tasks.base import compose, planar_pose, symmetric_yaw_error
 from etn.tasks.block_insertion import BlockInsertion
@@ -48,7 +48,7 @@ class GripperTask:
     """Mixin (put it first among the bases) turning a suction task into its gripper variant."""
 
     effector = "gripper"
-    primitive = "etn.sim.grasp:grasp_place"
+    primitive = staticmethod(grasp_place)
     #: The fingers must clear what lies around the target by FLOOR_CLEARANCE. Where this
     #: is False (block-insertion, whose fixture walls stand as high as the block), the
     #: fingers stop over them and the object drops the rest of the way.

@@ -16,6 +16,7 @@ import dataclasses
 import numpy as np
 
 from etn.sim import shapes
+from etn.sim.drag import pick_drag
 from etn.tasks.base import Goal, Task, compose, planar_pose
 
 
@@ -23,7 +24,7 @@ class ManipulatingRope(Task):
     name = "manipulating-rope"
     max_steps = 20
     #: Ravens drags the rope: lifted 2 cm only, slowly (``etn.sim.drag``).
-    primitive = "etn.sim.drag:pick_drag"
+    primitive = staticmethod(pick_drag)
     #: 20 beads and 19 links make the constraint solver most of a step's cost; 10
     #: iterations (PyBullet's default is 50) keep the oracle's success and the links'
     #: stretch (tests/tasks/test_tasks_more.py) while making a step ~2.5x cheaper.

@@ -40,7 +40,7 @@ import pybullet
 
 from etn.sim import shapes
 from etn.sim.objects import Box, make_body
-from etn.sim.push import END_BACK, START_BACK
+from etn.sim.push import END_BACK, START_BACK, push
 from etn.sim.spatula import Spatula
 from etn.tasks.base import Goal, Task, inverse
 
@@ -97,7 +97,7 @@ class SweepingPiles(Task):
     name = "sweeping-piles"
     max_steps = 20
     effector = "spatula"
-    primitive = "etn.sim.push:push"
+    primitive = staticmethod(push)
 
     def reset(self, world, rng):
         super().reset(world, rng)
