@@ -48,11 +48,11 @@ class TrainConfig:
     eval_seed_start: int = 10001
     save_every: int = 0
     gripper: bool = False
-    n_rotations: int = 36
-    n_pick_angles: int = 18
     version: int = field(default=1)
 
     #: fields that may differ when a run is resumed (they do not change the model or data)
+    #: fields of older run configs that are ignored when loading (the networks own them now)
+    LEGACY_FIELDS = ("n_rotations", "n_pick_angles")
     RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "eval_seed_start", "save_every", "device", "out")
 
     def __post_init__(self) -> None:
@@ -71,6 +71,8 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict) -> "TrainConfig":
+        # Runs written before the bin counts had one owner (the networks) stored them here too.
+        data = {k: v for k, v in data.items() if k not in cls.LEGACY_FIELDS}
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - names)
         if unknown:

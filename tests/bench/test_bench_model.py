@@ -6,9 +6,10 @@ import pytest
 import torch
 from rich.console import Console
 
-import etn.models.registry as registry
+import etn.agents.registry as registry
 from etn.bench import model as bench
 from etn.models.config import ModelConfig
+from etn.models.registry import SIZES
 from etn.models.place import EquivariantPlace
 from etn.models.transporter import TransporterPick, TransporterPickRotated, TransporterPlace
 
@@ -31,7 +32,7 @@ def _tiny_models(name, size="lite", config=None):
 
 
 def test_run_rows_ratios_and_initial_losses(monkeypatch):
-    monkeypatch.setattr(registry, "build_models", _tiny_models)
+    monkeypatch.setattr(registry, "build_networks", _tiny_models)
     rows = bench.run(
         sizes=("lite",), agents=("transporter", "equivariant-place"), device="cpu",
         repeats=1, warmup=0, batches=(1, 2), shape=(32, 32),
@@ -57,7 +58,7 @@ def test_run_rows_ratios_and_initial_losses(monkeypatch):
 
 
 def test_gripper_loss_and_act_use_all_angle_channels(monkeypatch):
-    monkeypatch.setattr(registry, "build_models", _tiny_models)
+    monkeypatch.setattr(registry, "build_networks", _tiny_models)
     agent = bench._Agent("transporter-gripper", "lite", torch.device("cpu"))
     obs = torch.randn(2, 4, 32, 32)
     labels = {"pick_uv": torch.tensor([[1, 2], [30, 31]]), "pick_bin": torch.tensor([0, 17]),
@@ -80,7 +81,7 @@ def test_real_agents_side_by_side_with_memory():
         assert "error" not in r, r
         assert r["repeats"] == 2 and r["act_s"] > 0
         assert r["params"] == sum(
-            p.numel() for m in registry.build_models(r["agent"], "lite").values() for p in m.parameters()
+            p.numel() for m in registry.build_networks(r["agent"], "lite").values() for p in m.parameters()
         )
         # Activations and gradients of a step take memory; the resident part is 12 bytes/param.
         assert r["step_mb"] > 0 and r["train_mb"] == pytest.approx(r["step_mb"] + 12 * r["params"] / 2**20)
@@ -88,7 +89,7 @@ def test_real_agents_side_by_side_with_memory():
 
 
 def test_failing_agents_become_error_rows_and_the_table_renders(monkeypatch):
-    monkeypatch.setattr(registry, "build_models", _tiny_models)
+    monkeypatch.setattr(registry, "build_networks", _tiny_models)
 
     def broken(self, obs, labels):
         raise RuntimeError("out of memory (simulated)")
@@ -110,7 +111,7 @@ def test_none_means_all_agents(monkeypatch):
     seen = []
     monkeypatch.setattr(bench, "_run", lambda sizes, agents, *a: seen.append((sizes, agents)) or [])
     assert bench.run(sizes=None, agents=None) == []
-    assert seen == [(registry.SIZES, bench.DEFAULT_AGENTS)]
+    assert seen == [(SIZES, bench.DEFAULT_AGENTS)]
 
 
 def test_unknown_names_are_rejected():

@@ -3,7 +3,8 @@
 import pytest
 import torch
 
-from etn.models.registry import AGENTS, agent_names, build_models, model_config
+from etn.agents.registry import AGENTS, agent_names, build_networks
+from etn.models.registry import build_models, model_config
 from etn.models.transporter import TransporterPickRotated, TransporterPlace
 
 
@@ -15,13 +16,13 @@ def _one_thread(one_thread):
 def test_every_agent_builds_with_its_roles():
     for name in agent_names():
         spec = AGENTS[name]
-        models = build_models(name, "lite")
+        models = build_networks(name, "lite")
         assert set(models) == ({"pick", "place", "pick_angle"} if spec.gripper and spec.pick == "equivariant"
                                else {"pick", "place"}), name
         is_transporter_place = isinstance(models["place"], TransporterPlace)
         assert is_transporter_place == (spec.place == "transporter")
         assert models["place"].n_rotations == 36
-    assert isinstance(build_models("transporter-gripper", "lite")["pick"], TransporterPickRotated)
+    assert isinstance(build_networks("transporter-gripper", "lite")["pick"], TransporterPickRotated)
     assert model_config("lite", 4).group_order == 4
 
 
@@ -32,11 +33,13 @@ def test_place_models_share_the_crop_convention():
     uv = torch.tensor([[3, 30]])
     with torch.no_grad():
         for name in ("equivariant", "transporter"):
-            assert build_models(name, "lite")["place"](obs, uv).shape == (1, 36, 64, 32)
+            assert build_networks(name, "lite")["place"](obs, uv).shape == (1, 36, 64, 32)
 
 
 def test_unknown_agent_and_size():
-    with pytest.raises(ValueError):
-        build_models("nope")
+    with pytest.raises(ValueError, match="unknown agent 'nope'"):
+        build_networks("nope")
+    with pytest.raises(ValueError, match="pick model must be one of equivariant, transporter"):
+        build_models("fcn", "equivariant")
     with pytest.raises(ValueError):
         model_config("huge")

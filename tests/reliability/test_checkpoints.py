@@ -130,14 +130,16 @@ checkpoint.save_checkpoint({str(run_copy / checkpoint_name(7))!r}, agent, None, 
     assert "left by a killed writer" in capsys.readouterr().err
 
 
-def test_hand_edited_bin_count_is_refused_on_load(run_copy):
+def test_old_run_with_bin_counts_in_its_config_loads_with_the_networks_bins(run_copy):
+    # Runs written before the networks owned the bin counts stored them in the config too
+    # (36 rotations, 18 pick angles); such a run loads, and the counts are the networks'.
     from etn.policy import load_agent
 
     cfg = json.loads((run_copy / "config.json").read_text())
-    cfg["n_rotations"] = 72
-    # the config travels inside each checkpoint too: rewrite the newest with the edited one
+    cfg.update(n_rotations=72, n_pick_angles=9)
+    (run_copy / "config.json").write_text(json.dumps(cfg))
     step, path = list_checkpoints(run_copy)[-1]
     agent = load_agent(run_copy, "last", "cpu")[0]
     save_checkpoint(path, agent, None, step, cfg)
-    with pytest.raises(ValueError, match="n_rotations=72.*36"):
-        load_agent(run_copy, "last", "cpu")
+    _, coder, config, _ = load_agent(run_copy, "last", "cpu")
+    assert coder.n_rotations == 36 and not hasattr(config, "n_rotations")

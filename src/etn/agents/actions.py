@@ -32,6 +32,15 @@ class ActionCoder:
     bounds: tuple = tuple(map(tuple, geometry.BOUNDS))
     pixel_size: float = geometry.PIXEL_SIZE
 
+    @classmethod
+    def for_networks(cls, models: dict) -> "ActionCoder":
+        """The coder of the modules of ``etn.models.registry.build_models``: rotation bins of
+        the place network, pick-angle bins of the pick-angle network or of the rotated
+        Transporter pick (suction agents have none; the default is kept)."""
+        n_pick_angles = getattr(models.get("pick_angle"), "m", None) or getattr(models["pick"], "n_angles", None)
+        return cls(n_rotations=int(models["place"].n_rotations),
+                   **({} if n_pick_angles is None else {"n_pick_angles": int(n_pick_angles)}))
+
     # -- world -> labels ---------------------------------------------------
     def pick_bin(self, pick_theta: float) -> int:
         """Pick-angle bin of a gripper yaw (bilateral: modulo pi)."""

@@ -167,11 +167,11 @@ class _Agent:
         import torch
 
         from etn.agents.agent import Agent
-        from etn.models.registry import build_models
+        from etn.agents.registry import build_networks
 
         self.name, self.size, self.device = name, size, device
         t0 = time.perf_counter()
-        models = build_models(name, size)
+        models = build_networks(name, size)
         self.agent = Agent(pick=models["pick"], place=models["place"], angle=models.get("pick_angle")).to(device)
         self.build_s = time.perf_counter() - t0
         self.params = [p for p in self.agent.parameters() if p.requires_grad]
@@ -280,7 +280,8 @@ def run(
     """
     import torch
 
-    from etn.models.registry import AGENTS, SIZES
+    from etn.agents.registry import AGENTS
+    from etn.models.registry import SIZES
 
     agents = tuple(agents) if agents else DEFAULT_AGENTS  # None or () -> all
     sizes = tuple(sizes) if sizes else SIZES
@@ -365,7 +366,7 @@ def _run(sizes, agents, dev, repeats, batches, warmup, budget_s, h, w, seed, pro
 
 
 def _baseline(agent: str) -> str:
-    from etn.models.registry import AGENTS
+    from etn.agents.registry import AGENTS
 
     return "transporter-gripper" if AGENTS[agent].gripper else "transporter"
 

@@ -1,6 +1,7 @@
-"""Named pick/place model combinations: the paper's agents, ablations and gripper variants.
+"""The pick and place networks of an agent: ``build_models(pick, place, gripper, size)``.
 
-``build_models(name, size)`` returns a dict of modules with fixed roles:
+The named combinations (the paper's agents, ablations and gripper variants) are
+``etn.agents.registry.AGENTS``. ``build_models`` returns a dict of modules with fixed roles:
 
 * ``"pick"``: (B, 4, H, W) -> logits (B, H, W) (suction, or the pick position of the
   equivariant gripper agent), or (B, n_pick_angles, H, W) for ``TransporterPickRotated``
@@ -17,8 +18,6 @@ Sizes: "lite" (CPU) and "default". The equivariant parts use ``ModelConfig.lite(
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch.nn as nn
 
 from etn.models.config import ModelConfig
@@ -28,53 +27,8 @@ from etn.models.place import EquivariantPlace
 from etn.models.transporter import TransporterPick, TransporterPickRotated, TransporterPlace
 
 SIZES = ("lite", "default")
-
-
-@dataclass(frozen=True)
-class AgentSpec:
-    """Which pick and place models an agent uses.
-
-    pick, place: "equivariant" or "transporter". gripper: parallel-jaw (pick angle) or
-    suction. group_order: C_n of the equivariant parts' hidden layers (paper: 6).
-    """
-
-    name: str
-    pick: str
-    place: str
-    gripper: bool = False
-    group_order: int = 6
-    description: str = ""
-
-
-AGENTS: dict[str, AgentSpec] = {
-    s.name: s
-    for s in (
-        AgentSpec("equivariant", "equivariant", "equivariant", description="Equivariant Transporter (C6)"),
-        AgentSpec("transporter", "transporter", "transporter", description="Transporter Net baseline"),
-        AgentSpec("equivariant-pick", "equivariant", "transporter", description="ablation: equivariant pick only"),
-        AgentSpec("equivariant-place", "transporter", "equivariant", description="ablation: equivariant place only"),
-        AgentSpec("equivariant-c4", "equivariant", "equivariant", group_order=4, description="group ablation C4"),
-        AgentSpec("equivariant-c8", "equivariant", "equivariant", group_order=8, description="group ablation C8"),
-        AgentSpec(
-            "equivariant-gripper",
-            "equivariant",
-            "equivariant",
-            gripper=True,
-            description="parallel jaw: f_p + f_theta (C36/C2) + place",
-        ),
-        AgentSpec(
-            "transporter-gripper",
-            "transporter",
-            "transporter",
-            gripper=True,
-            description="parallel jaw: pick on 18 rotated inputs + place",
-        ),
-    )
-}
-
-
-def agent_names() -> list[str]:
-    return list(AGENTS)
+#: kinds of pick and place network
+KINDS = ("equivariant", "transporter")
 
 
 def model_config(size: str, group_order: int = 6, **overrides) -> ModelConfig:
@@ -85,27 +39,29 @@ def model_config(size: str, group_order: int = 6, **overrides) -> ModelConfig:
     return ModelConfig.lite(**overrides) if size == "lite" else ModelConfig(**overrides)
 
 
-def build_models(name: str, size: str = "default", config: ModelConfig | None = None) -> dict[str, nn.Module]:
-    """Modules of agent ``name`` at ``size`` (see the module docstring for their roles).
+def build_models(pick: str, place: str, gripper: bool = False, size: str = "default", group_order: int = 6,
+                 config: ModelConfig | None = None) -> dict[str, nn.Module]:
+    """The modules of a pick/place combination at ``size`` (roles: the module docstring).
 
-    ``config`` overrides the equivariant parts' config (its crop size, rotations and
-    pick angles are used by the Transporter parts too).
+    pick, place: "equivariant" or "transporter"; gripper: parallel-jaw (a pick angle) or
+    suction; group_order: C_n of the equivariant parts' hidden layers. ``config`` overrides
+    the equivariant parts' config (its crop size, rotations and pick angles are used by the
+    Transporter parts too).
     """
-    try:
-        spec = AGENTS[name]
-    except KeyError:
-        raise ValueError(f"unknown agent {name!r}; expected one of {agent_names()}") from None
-    cfg = config or model_config(size, spec.group_order)
+    for role, kind in (("pick", pick), ("place", place)):
+        if kind not in KINDS:
+            raise ValueError(f"{role} model must be one of {', '.join(KINDS)}, got {kind!r}")
+    cfg = config or model_config(size, group_order)
     models: dict[str, nn.Module] = {}
-    if spec.pick == "equivariant":
+    if pick == "equivariant":
         models["pick"] = EquivariantPick(cfg)
-        if spec.gripper:
+        if gripper:
             models["pick_angle"] = EquivariantPickAngle(cfg)
-    elif spec.gripper:
+    elif gripper:
         models["pick"] = TransporterPickRotated(size, n_angles=cfg.n_pick_angles)
     else:
         models["pick"] = TransporterPick(size)
-    if spec.place == "equivariant":
+    if place == "equivariant":
         models["place"] = EquivariantPlace(cfg)
     else:
         models["place"] = TransporterPlace(
