@@ -55,7 +55,7 @@ def demos(
     workers: int = typer.Option(1, min=1, help="worker processes"),
 ) -> None:
     """Generate oracle demonstrations and store one lossless file per episode."""
-    from etn.data.demos import generate
+    from etn.demos import generate
 
     if split not in ("train", "test"):
         _fail(f"--split must be 'train' or 'test', got {split!r}")
@@ -78,11 +78,11 @@ def show(
     """Draw an episode's observations with its actions, or (--policy) what a policy attends to."""
     try:
         if policy is None:
-            from etn.data.show import show_episode
+            from etn.viz.show import show_episode
 
             result = show_episode(path, episode, out)
         else:
-            from etn.heatmaps import show_policy
+            from etn.viz.heatmaps import show_policy
 
             result = show_policy(policy, path, episode, step, out, checkpoint=checkpoint)
     except (ValueError, IndexError, FileNotFoundError) as err:
@@ -164,7 +164,7 @@ def plot(
     out: Path = typer.Option(Path("curves.png"), help="PNG to write"),
 ) -> None:
     """Success (mean reward on test seeds) vs SGD steps of one or several runs."""
-    from etn.plots import plot_curves
+    from etn.viz.plots import plot_curves
 
     try:
         n = plot_curves(runs, out)
@@ -334,7 +334,7 @@ def quickstart(
 ) -> None:
     """The main job: generate demos, train an agent, evaluate it on unseen seeds."""
     from etn.config import TrainConfig
-    from etn.data.demos import generate
+    from etn.demos import generate
     from etn.evaluate import evaluate_agent
     from etn.policy import load_agent
     from etn.train import train as run_training

@@ -71,6 +71,10 @@ class EtnEnv(gymnasium.Env):
     Attributes:
         task: the :class:`etn.tasks.Task`; ``world``: the :class:`etn.sim.World`.
         max_steps: the task's step limit.
+        renderer: names the observations' renderer (``etn.sim.camera.RENDERER``).
+
+    With :meth:`oracle_action`, it is an ``etn.demos.DemoEnv``: the demonstration
+    generator's environment.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}

@@ -1,12 +1,33 @@
-"""Small I/O helpers shared by every writer: atomic file writes, folder locks, key=value summaries."""
+"""Small I/O helpers shared by every writer: atomic file writes, folder locks, key=value summaries.
+
+Every file etn writes for keeps (episodes, ledgers, configs, checkpoints, metrics)
+goes through :func:`atomic_target` or one of the ``atomic_write_*`` helpers built
+on it; no writer has temp-file code of its own.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import os
 import tempfile
+from collections.abc import Mapping
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Make a rename in ``folder`` durable (best effort: not every platform has directory fds)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # pragma: no cover - e.g. platforms without directory fds
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
 
 
 @contextmanager
@@ -14,7 +35,10 @@ def atomic_target(path: str | Path):
     """Yield a temporary path beside ``path``; on success fsync it and rename it over ``path``.
 
     A writer killed at any moment leaves either the old file or the new one,
-    never a partial file (only a hidden ``.<name>.*.tmp`` that readers ignore).
+    never a partial file (only a hidden ``.<name>.*.tmp`` that readers ignore and
+    :func:`clean_temp_files` removes). An exception inside the block (also a
+    ``KeyboardInterrupt``) deletes the temp file and leaves ``path`` untouched.
+    The folder is fsynced after the rename, so the new file survives a power cut.
     """
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -28,16 +52,33 @@ def atomic_target(path: str | Path):
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+    _fsync_dir(path.parent)
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (:func:`atomic_target`)."""
     with atomic_target(path) as tmp:
         with open(tmp, "wb") as f:
             f.write(data)
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`atomic_target`)."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_npz(path: str | Path, arrays: Mapping[str, Any], compressed: bool = True) -> None:
+    """Write ``arrays`` as a numpy ``.npz`` archive at ``path`` atomically (:func:`atomic_target`).
+
+    ``np.savez_compressed`` (or ``np.savez``) writes to a file object, so the name is
+    exactly ``path`` (numpy adds no ``.npz`` suffix to it).
+    """
+    import numpy as np
+
+    save = np.savez_compressed if compressed else np.savez
+    with atomic_target(path) as tmp:
+        with open(tmp, "wb") as f:
+            save(f, **arrays)
 
 
 def temp_files(folder: str | Path) -> list[Path]:

@@ -1,5 +1,8 @@
 """A tiny stand-in for ``etn.env.EtnEnv`` so the generator's bookkeeping tests need no physics.
 
+It is an ``etn.demos.DemoEnv``, like the real env: ``reset(seed=)``, ``step``,
+``oracle_action``, ``max_steps`` and ``renderer``.
+
 Like the real env, an episode depends only on the seed (the scene on ``reset(seed)``,
 the oracle on the global ``np.random`` that the generator seeds). Seeds with
 ``seed % 3 == 1`` fail (total reward 0.5); the others succeed in 1 + seed % 2 steps.

@@ -20,7 +20,7 @@ import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # for data_fake_env, any import mode
 import data_fake_env  # noqa: E402
-from etn.data import demos
+from etn import demos
 from etn.data.episodes import DatasetError, EpisodeDir, load_episode
 from etn.io import summary_line
 
@@ -59,6 +59,24 @@ def test_single_run_seeds_and_ledger(tmp_path):
     # enough already: nothing is run
     again = gen(tmp_path, 3)
     assert again["new"] == 0 and again["attempted"] == 0 and EpisodeDir(tmp_path).seeds() == FAKE_SEEDS[:4]
+
+
+def test_env_protocol_names_what_is_missing(tmp_path):
+    assert demos.check_demo_env(FAKE("fake-task", "train")).renderer == "fake"
+
+    class NoOracle:
+        max_steps, renderer = 3, "fake"
+
+        def reset(self, *, seed):
+            return {}, {}
+
+        def step(self, action):
+            raise AssertionError("never reached")
+
+    with pytest.raises(TypeError, match=r"NoOracle cannot make demonstrations: it lacks \['oracle_action'\]"):
+        demos.run_episode(NoOracle(), 0)
+    with pytest.raises(RuntimeError, match=r"seed 0 raised TypeError: .*lacks \['oracle_action'\]"):
+        gen(tmp_path, 1, factory=lambda task, split: NoOracle())
 
 
 def test_test_split_uses_odd_seeds(tmp_path):
@@ -146,7 +164,7 @@ def test_errors_surface_with_the_seed(tmp_path, workers):
 _KILLED_GENERATOR = textwrap.dedent("""
     import sys, time
     import data_fake_env
-    from etn.data import demos
+    from etn import demos
 
     class Slow(data_fake_env.FakeEnv):
         def step(self, action):

@@ -253,3 +253,17 @@ def test_meta_is_plain_json(tmp_path):
         meta = json.loads(str(npz["meta"][()]))
         assert int(npz["seed"]) == 0
     assert meta["seed"] == 0 and meta["pixel_size"] == pytest.approx(0.003125)
+
+
+def test_etn_version_reads_metadata_else_the_source_version(monkeypatch):
+    import importlib.metadata
+
+    import etn
+
+    assert E.etn_version() == importlib.metadata.version("etn")
+
+    def not_installed(name):
+        raise importlib.metadata.PackageNotFoundError(name)
+
+    monkeypatch.setattr(importlib.metadata, "version", not_installed)
+    assert E.etn_version() == etn.__version__

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from etn.data.episodes import Episode, episode_filename, save_episode
-from etn.data.show import show_episode
+from etn.viz.show import show_episode
 from etn.geometry import world_to_pixel
 
 

@@ -7,7 +7,7 @@ import pytest
 
 @pytest.fixture(scope="session")
 def demos_dir(tmp_path_factory):
-    from etn.data.demos import generate
+    from etn.demos import generate
 
     out = tmp_path_factory.mktemp("rel-demos") / "block-insertion-train"
     generate("block-insertion", "train", 1, out, progress=False)

@@ -64,7 +64,7 @@ def test_a_refused_run_writes_nothing_and_the_corrected_command_then_runs(demos_
 
 
 def test_a_refused_demos_command_writes_no_ledger(tmp_path):
-    from etn.data.demos import generate
+    from etn.demos import generate
 
     out = tmp_path / "demos"
     with pytest.raises(ValueError, match="unknown task"):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from etn.data.demos import run_episode
+from etn.demos import run_episode
 from etn.env import EtnEnv
 
 #: Test seeds, and the step budgets. The straight-line motions at a fixed 0.32 m travel

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from tasks_helpers import build, scene_world, teleport
 
-from etn.data.demos import make_demo_env, run_episode
+from etn.demos import make_demo_env, run_episode
 from etn.env import EtnEnv
 from etn.sim import kit_shapes, shapes
 from etn.sim.objects import Box, Cylinder

@@ -5,7 +5,7 @@ import pytest
 
 @pytest.fixture(scope="session")
 def bi_demos(tmp_path_factory):
-    from etn.data.demos import generate
+    from etn.demos import generate
 
     out = tmp_path_factory.mktemp("demos") / "block-insertion-train"
     generate("block-insertion", "train", 1, out, progress=False)

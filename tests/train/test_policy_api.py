@@ -77,7 +77,7 @@ def test_missing_run_is_a_clear_error(tmp_path):
 def test_log_probs_are_a_normalised_distribution_over_pixels():
     import torch
 
-    from etn.heatmaps import _log_probs
+    from etn.viz.heatmaps import _log_probs
 
     logits = torch.randn(2, 5, 7)
     maps = _log_probs(logits)

@@ -52,7 +52,7 @@ def _cached_cell(out: Path, test_episodes: int) -> LearnCell | None:
 
 def ensure_demos(task: str, n: int, root: Path, workers: int = 1) -> Path:
     """A folder with at least ``n`` training demonstrations of ``task`` (generated if needed)."""
-    from etn.data.demos import generate
+    from etn.demos import generate
 
     out = root / f"{task}-train"
     generate(task, "train", n, out, workers=workers, progress=True)

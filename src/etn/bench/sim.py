@@ -5,7 +5,7 @@ Our episodes
 ------------
 ``run`` makes one environment (its start-up is timed apart), then plays the oracle on
 ``episodes`` test seeds ``seed_start, seed_start + 2, ...`` exactly as the demonstration
-generator does (``etn.data.demos.run_episode``): ``reset(seed)`` then ``oracle_action ->
+generator does (``etn.demos.run_episode``): ``reset(seed)`` then ``oracle_action ->
 step`` up to ``max_steps``. Episode time is the reset plus all steps (the oracle's
 decisions included); nothing is written to disk. ``mean_sim_steps`` counts the physics
 steps of an episode (reset included).
@@ -79,7 +79,7 @@ from typing import Callable
 
 import numpy as np
 
-from etn.data.demos import DEFAULT_ENV_FACTORY, SUCCESS_THRESHOLD, resolve_factory, run_episode
+from etn.demos import DEFAULT_ENV_FACTORY, SUCCESS_THRESHOLD, resolve_factory, run_episode
 from etn.sim import moves
 from etn.sim import push as our_push
 from etn.sim.drag import pick_drag

@@ -1,8 +1,8 @@
-"""Demonstrations on disk: the episode format (``episodes``), the oracle generator
-(``demos``) and a picture of an episode (``show``).
+"""Demonstrations as data: the episode files on disk (``episodes``) and the training
+samples drawn from them (``dataset``, with SE(2) augmentation in ``augment``).
 
-``from etn.data import EpisodeDir, load_episode`` needs only numpy; the generator
-and the pictures import the simulator and matplotlib when called.
+Making episodes is ``etn.demos`` (it drives the environment); drawing them is
+``etn.viz.show``. ``from etn.data import EpisodeDir, load_episode`` needs only numpy.
 """
 
 from etn.data.episodes import (

@@ -14,11 +14,12 @@ Episode files are named ``{index:06d}-seed{seed}.npz``. Episode ``i`` of the
 folder is the i-th file in that order (sorted by index). The generator writes
 indices 0, 1, 2, ... in seed order, so the names sort like the seeds.
 
-Names starting with ``.`` are ignored: writers create ``.<name>.<pid>.tmp``
-next to the final file and ``os.replace`` it into place, so a killed writer
-leaves at most a hidden temp file (never a partial episode), which
-:func:`clean_temp_files` removes. Any other file in the folder (a ``.txt``, a
-stray ``.npz``, a sub-folder) is a :class:`DatasetError` naming it.
+Names starting with ``.`` are ignored: writers go through ``etn.io``'s atomic
+writer, which creates a hidden ``.<name>.*.tmp`` next to the final file and
+``os.replace``-s it into place, so a killed writer leaves at most a hidden temp
+file (never a partial episode), which :func:`clean_temp_files` removes. Any
+other file in the folder (a ``.txt``, a stray ``.npz``, a sub-folder) is a
+:class:`DatasetError` naming it.
 
 Episode file (``np.savez_compressed``, loaded with ``allow_pickle=False``)
 -------------------------------------------------------------------------
@@ -58,7 +59,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from etn.geometry import BOUNDS, PIXEL_SIZE
-from etn.io import clean_temp_files  # noqa: F401  (part of this module's API)
+from etn.io import atomic_write_npz, clean_temp_files  # clean_temp_files: part of this module's API
 
 __all__ = [
     "FORMAT_VERSION",
@@ -100,13 +101,19 @@ class DatasetError(ValueError):
 
 
 def etn_version() -> str:
-    """The installed etn version (package metadata; ``etn.__version__`` is its one source)."""
+    """The etn version stored with every episode and ledger.
+
+    Read from the installed package's metadata (``importlib.metadata.version("etn")``);
+    from a source tree that was never installed (no metadata), ``etn.__version__``.
+    """
     from importlib.metadata import PackageNotFoundError, version
 
     try:
         return version("etn")
-    except PackageNotFoundError:  # running from a source tree that was never installed
-        return "unknown"
+    except PackageNotFoundError:
+        from etn import __version__
+
+        return __version__
 
 
 def episode_filename(index: int, seed: int) -> str:
@@ -225,31 +232,20 @@ class Episode:
 
 
 # --------------------------------------------------------------------------- files
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:  # pragma: no cover - e.g. platforms without directory fds
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
-
-
 def save_episode(path: os.PathLike | str, ep: Episode) -> Path:
-    """Write ``ep`` to ``path`` atomically (temp file in the same folder, fsync, ``os.replace``).
+    """Validate ``ep`` and write it to ``path`` atomically (``etn.io.atomic_write_npz``).
 
     Either the complete file appears at ``path`` or nothing does (a killed
-    writer leaves only a hidden ``.<name>.<pid>.tmp``).
+    writer leaves only a hidden ``.<name>.*.tmp``). Returns ``path``.
+
+    Raises:
+        ValueError: ``path`` does not end in ``.npz``, or ``ep`` is inconsistent.
     """
     ep.validate()
     path = Path(path)
     if path.suffix != ".npz":
         raise ValueError(f"episode files end in .npz, got {path}")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    arrays = {
+    atomic_write_npz(path, {
         "color": np.ascontiguousarray(ep.color, dtype=np.uint8),
         "depth": np.ascontiguousarray(ep.depth, dtype=np.float32),
         "pick": np.asarray(ep.pick, dtype=np.float64),
@@ -257,20 +253,7 @@ def save_episode(path: os.PathLike | str, ep: Episode) -> Path:
         "rewards": np.asarray(ep.rewards, dtype=np.float32),
         "seed": np.asarray(ep.seed, dtype=np.int64),
         "meta": np.asarray(json.dumps(ep.meta(), sort_keys=True)),
-    }
-    try:
-        with open(tmp, "wb") as f:  # a file object: numpy adds no suffix
-            np.savez_compressed(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except FileNotFoundError:
-            pass
-        raise
-    _fsync_dir(path.parent)
+    })
     return path
 
 

@@ -20,7 +20,7 @@ import math
 import numpy as np
 import torch
 
-from etn.data.show import draw_action, world_ticks
+from etn.viz.show import draw_action, world_ticks
 
 #: Log10 of the smallest probability drawn (the colour scale's bottom).
 LOG_FLOOR = -12.0
@@ -95,7 +95,7 @@ def show_policy(run, data, index: int = 0, step: int = 0, out_png="policy.png", 
     """
     from pathlib import Path
 
-    from etn.data.show import load_episode_at, save_figure
+    from etn.viz.show import load_episode_at, save_figure
     from etn.policy import load_policy
 
     policy = load_policy(run, device=device, checkpoint=checkpoint)

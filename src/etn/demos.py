@@ -7,6 +7,14 @@ terminates, is truncated, the oracle gives up (``None``) or ``max_steps``
 actions were taken. The episode is kept only if its total reward is above
 0.99; a failed seed is skipped, never retried.
 
+The environment
+---------------
+The generator drives any :class:`DemoEnv`: ``reset(seed=)``, ``step``,
+``oracle_action``, ``max_steps`` and ``renderer``. ``etn.env.EtnEnv`` is one
+(the default factory, :func:`make_demo_env`, builds it), and so is the tests'
+physics-free stand-in. Episodes are written to a dataset folder in the format
+of ``etn.data.episodes``, which owns storage; this module owns running them.
+
 Resuming
 --------
 ``generate`` counts *stored* episodes: asking for 4 where 2 are stored adds 2.
@@ -27,19 +35,20 @@ the same with any K.
 from __future__ import annotations
 
 import collections
+import dataclasses
 import importlib
 import json
 import multiprocessing
 import os
 import time
 import traceback
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
 from etn import geometry
-from etn.io import folder_lock, summary_line
 from etn.data.episodes import (
     FORMAT_VERSION,
     LEDGER_NAME,
@@ -51,9 +60,10 @@ from etn.data.episodes import (
     etn_version,
     save_episode,
 )
+from etn.io import atomic_write_text, folder_lock
 
-__all__ = ["SPLITS", "SUCCESS_THRESHOLD", "generate", "run_episode", "split_seeds", "resolve_factory",
-           "read_ledger"]
+__all__ = ["SPLITS", "SUCCESS_THRESHOLD", "DemoEnv", "check_demo_env", "generate", "run_episode",
+           "split_seeds", "make_demo_env", "resolve_factory", "read_ledger"]
 
 #: First seed and seed step of each split (Ravens: train even, test odd).
 SPLITS = {"train": (0, 2), "test": (1, 2)}
@@ -62,7 +72,7 @@ SUCCESS_THRESHOLD = 0.99
 #: Give up after this many failed seeds in a row (a broken task or oracle).
 MAX_CONSECUTIVE_FAILURES = 200
 #: The default environment factory, ``"module:callable"`` taking ``(task, split)``.
-DEFAULT_ENV_FACTORY = "etn.data.demos:make_demo_env"
+DEFAULT_ENV_FACTORY = "etn.demos:make_demo_env"
 
 
 def split_seeds(split: str) -> tuple[int, int]:
@@ -73,7 +83,55 @@ def split_seeds(split: str) -> tuple[int, int]:
 
 
 # --------------------------------------------------------------------------- environment
-def make_demo_env(task: str, split: str):
+class DemoEnv(Protocol):
+    """What the generator needs from an environment (``etn.env.EtnEnv`` is one).
+
+    * ``reset(seed=s) -> (obs, info)``: the scene of seed ``s``. The episode must
+      depend only on ``s`` and on the global ``np.random``, which the generator seeds
+      with ``s`` just before (as Ravens does); that is what makes resumed and
+      multi-worker datasets identical.
+    * ``oracle_action() -> action | None``: the expert's action for the current
+      state, ``{"pick": (x, y, theta), "place": (x, y, theta)}`` (world metres and
+      radians), or ``None`` when it has none (the episode ends there).
+    * ``step(action) -> (obs, reward, terminated, truncated, info)``, as gymnasium's;
+      an episode's rewards sum to its score (kept if above ``SUCCESS_THRESHOLD``).
+    * ``max_steps``: the most actions an episode takes.
+    * ``renderer``: names what drew the observations; stored with every episode.
+    * ``close()``, optional: called once the generator is done with the env.
+
+    An observation is a mapping with ``color`` (uint8 (H, W, 3)) and ``depth``
+    (float (H, W)); ``bounds`` (3, 2) and ``pixel_size`` default to ``etn.geometry``'s.
+    Pass the environment itself, not a gymnasium wrapper (``env.unwrapped``).
+    """
+
+    max_steps: int
+    renderer: str
+
+    def reset(self, *, seed: int) -> tuple[Mapping[str, Any], dict]: ...
+
+    def step(self, action: Mapping[str, Any]) -> tuple[Mapping[str, Any], float, bool, bool, dict]: ...
+
+    def oracle_action(self) -> Mapping[str, Any] | None: ...
+
+
+#: The members of :class:`DemoEnv` every environment must have (``close`` is optional).
+DEMO_ENV_MEMBERS = ("reset", "step", "oracle_action", "max_steps", "renderer")
+
+
+def check_demo_env(env) -> DemoEnv:
+    """``env`` itself if it is a :class:`DemoEnv`, else a ``TypeError`` naming what it lacks."""
+    name = type(env).__name__
+    missing = [m for m in DEMO_ENV_MEMBERS if not hasattr(env, m)]
+    if missing:
+        hint = "; a gymnasium wrapper? pass env.unwrapped" if hasattr(env, "unwrapped") else ""
+        raise TypeError(f"{name} cannot make demonstrations: it lacks {missing} (see etn.demos.DemoEnv){hint}")
+    if not isinstance(env.renderer, str):
+        raise TypeError(f"{name}.renderer must be a str naming the observations' renderer, "
+                        f"got {type(env.renderer).__name__}: {env.renderer!r}")
+    return env
+
+
+def make_demo_env(task: str, split: str) -> DemoEnv:
     """The environment the generator uses: ``etn.env.EtnEnv(task, split=split)``."""
     from etn.env import EtnEnv
 
@@ -88,38 +146,6 @@ def resolve_factory(factory: str | Callable) -> Callable:
     return getattr(importlib.import_module(module), name)
 
 
-def _max_steps(env) -> int:
-    inner = getattr(env, "unwrapped", env)
-    for obj in (inner, getattr(inner, "task", None)):
-        value = getattr(obj, "max_steps", None)
-        if value is not None:
-            return int(value)
-    raise AttributeError(f"{type(inner).__name__} has no max_steps (nor env.task.max_steps)")
-
-
-def _renderer(env) -> str:
-    """What drew the observations: ``env.renderer`` (or its task's/world's), else
-    ``etn.sim.camera.RENDERER``, else the camera module and the PyBullet version."""
-    inner = getattr(env, "unwrapped", env)
-    for obj in (inner, getattr(inner, "task", None), getattr(inner, "world", None)):
-        value = getattr(obj, "renderer", None)
-        if isinstance(value, str):
-            return value
-    try:
-        from etn.sim import camera
-    except ImportError:
-        return "unknown"
-    value = getattr(camera, "RENDERER", None)
-    if isinstance(value, str):
-        return value
-    try:
-        from importlib.metadata import version
-
-        return f"etn.sim.camera/pybullet-{version('pybullet')}"
-    except Exception:
-        return "etn.sim.camera"
-
-
 def _frame(obs) -> tuple[list, float]:
     """Bounds and pixel size of an observation, as the exact float64 constants of
     ``etn.geometry`` when they agree to float32 precision (the env reports float32)."""
@@ -132,16 +158,19 @@ def _frame(obs) -> tuple[list, float]:
     return bounds.tolist(), float(pixel_size)
 
 
-def run_episode(env, seed: int) -> dict[str, Any]:
+def run_episode(env: DemoEnv, seed: int) -> dict[str, Any]:
     """Run the oracle on ``seed``; return the episode's arrays and facts (nothing is written).
 
     Returns a dict with ``color`` (T+1, H, W, 3), ``depth`` (T+1, H, W), ``pick``/``place``
     (T, 3), ``rewards`` (T,), ``total_reward``, ``n_steps``, ``terminated``, ``truncated``,
     ``oracle_gave_up``, ``max_steps``, ``bounds``, ``pixel_size``, ``renderer``, and
     ``reset_s``/``steps_s`` (wall-clock seconds of the reset and of all steps with the oracle).
+
+    Raises:
+        TypeError: ``env`` is not a :class:`DemoEnv` (the message names what it lacks).
     """
-    inner = getattr(env, "unwrapped", env)
-    max_steps = _max_steps(env)
+    check_demo_env(env)
+    max_steps = int(env.max_steps)
     seed = int(seed)
     t0 = time.perf_counter()
     np.random.seed(seed)  # as Ravens: the scene and the oracle draw from the global RNG
@@ -150,7 +179,7 @@ def run_episode(env, seed: int) -> dict[str, Any]:
     colors, depths, picks, places, rewards = [], [], [], [], []
     terminated = truncated = gave_up = False
     for _ in range(max_steps):
-        action = inner.oracle_action()
+        action = env.oracle_action()
         if action is None:
             gave_up = True
             break
@@ -182,7 +211,7 @@ def run_episode(env, seed: int) -> dict[str, Any]:
         "max_steps": max_steps,
         "bounds": bounds,
         "pixel_size": pixel_size,
-        "renderer": _renderer(env),
+        "renderer": env.renderer,
         "reset_s": t1 - t0,
         "steps_s": t2 - t1,
     }
@@ -242,7 +271,7 @@ class _InProcess:
             return {"seed": handle, "error": f"{type(err).__name__}: {err}", "traceback": traceback.format_exc()}
 
     def close(self):
-        close = getattr(self.env, "close", None)
+        close = getattr(self.env, "close", None)  # optional (DemoEnv)
         if close is not None:
             close()
 
@@ -253,7 +282,7 @@ class _Pool:
             # Workers fork from a clean server that has imported the simulator once (no
             # physics client exists there yet), so they start in a fraction of a spawn's time.
             ctx = multiprocessing.get_context("forkserver")
-            ctx.set_forkserver_preload(["etn.data.demos", "etn.env"])
+            ctx.set_forkserver_preload(["etn.demos", "etn.env"])
         else:
             ctx = multiprocessing.get_context("spawn")
         self.pool = ctx.Pool(workers, initializer=_init_worker, initargs=(task, split, factory))
@@ -288,17 +317,119 @@ def read_ledger(out: os.PathLike | str) -> dict | None:
 
 
 def _write_ledger(out: Path, ledger: dict) -> None:
-    path = out / LEDGER_NAME
-    tmp = out / f".{LEDGER_NAME}.{os.getpid()}.tmp"
-    with open(tmp, "w") as f:
-        json.dump(ledger, f, indent=1, sort_keys=True)
-        f.write("\n")
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    atomic_write_text(out / LEDGER_NAME, json.dumps(ledger, indent=1, sort_keys=True) + "\n")
 
 
 # --------------------------------------------------------------------------- generate
+@dataclasses.dataclass
+class _Folder:
+    """A dataset folder as ``generate`` found it, updated as seeds are handled."""
+
+    out: Path
+    task: str
+    split: str
+    step: int  # seed step of the split
+    ledger: dict  # what ``ledger.json`` holds; ``failed_seeds`` and ``next_seed`` grow
+    n_stored: int  # episodes in the folder
+    index: int  # file index of the next episode
+
+
+def _check_request(task: str, split: str, episodes, workers, env_factory) -> tuple[int, int]:
+    """``(episodes, workers)`` as ints; refuses bad counts and (default env) unknown tasks."""
+    split_seeds(split)
+    episodes, workers = int(episodes), int(workers)
+    if episodes < 0:
+        raise ValueError(f"episodes must be >= 0, got {episodes}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    if env_factory == DEFAULT_ENV_FACTORY:  # check the task before anything is written
+        from etn.tasks.registry import make_task
+
+        make_task(task)
+    return episodes, workers
+
+
+def _resume(out: Path, task: str, split: str) -> _Folder:
+    """Check the (locked) folder against ``task``/``split`` and find where to go on.
+
+    Removes killed writers' temp files; refuses a ledger or episodes of another task
+    or split, and stored seeds that are not ``split`` seeds (:class:`DatasetError`).
+    The next seed is past both the last stored seed and the ledger's ``next_seed``.
+    """
+    first, step = split_seeds(split)
+    clean_temp_files(out)
+    ledger = read_ledger(out)
+    if ledger is not None and (ledger["task"], ledger["split"]) != (task, split):
+        raise DatasetError(out / LEDGER_NAME, f"this folder holds {ledger['task']!r} {ledger['split']!r} "
+                                              f"demonstrations, not {task!r} {split!r}; use another --out")
+    ds = EpisodeDir(out, task=task, split=split)
+    stored_seeds = ds.seeds()
+    wrong = [s for s in stored_seeds if (s - first) % step or s < first]
+    if wrong:
+        raise DatasetError(out, f"seeds {wrong[:5]} are not {split} seeds ({first}, {first + step}, ...)")
+    next_seed = first
+    if stored_seeds:
+        next_seed = max(next_seed, max(stored_seeds) + step)
+    failed_seeds = []
+    if ledger is not None:
+        next_seed = max(next_seed, int(ledger["next_seed"]))
+        failed_seeds = [int(s) for s in ledger["failed_seeds"]]
+    ledger = {"format_version": FORMAT_VERSION, "task": task, "split": split, "first_seed": first,
+              "seed_step": step, "next_seed": next_seed, "failed_seeds": failed_seeds,
+              "etn_version": etn_version()}
+    return _Folder(out, task, split, step, ledger, n_stored=len(ds), index=ds.next_index())
+
+
+def _handle(folder: _Folder, seed: int, result: dict) -> bool:
+    """Store a successful episode or record a failed seed, then the ledger; True if stored."""
+    if "error" in result:
+        raise RuntimeError(f"{folder.task} seed {seed} raised {result['error']}\n{result['traceback']}")
+    stored = result["total_reward"] > SUCCESS_THRESHOLD
+    if stored:
+        save_episode(folder.out / episode_filename(folder.index, seed), _to_episode(result, folder.task, folder.split))
+        folder.index += 1
+        folder.n_stored += 1
+    else:
+        folder.ledger["failed_seeds"].append(seed)
+    folder.ledger["next_seed"] = seed + folder.step
+    _write_ledger(folder.out, folder.ledger)
+    return stored
+
+
+def _run_seeds(folder: _Folder, runner, episodes: int, lookahead: int, summary: dict, bar) -> None:
+    """Run seeds from the ledger's ``next_seed`` on, in order, until ``folder`` holds ``episodes``.
+
+    Keeps up to ``lookahead`` seeds submitted (never more than are still needed),
+    takes the results in seed order and counts them in ``summary``.
+    """
+    pending: collections.deque = collections.deque()
+    seed_to_submit = folder.ledger["next_seed"]
+    consecutive_failures = 0
+    while folder.n_stored < episodes:
+        while len(pending) < min(lookahead, max(1, episodes - folder.n_stored)):
+            pending.append((seed_to_submit, runner.submit(seed_to_submit)))
+            seed_to_submit += folder.step
+        seed, handle = pending.popleft()
+        stored = _handle(folder, seed, runner.result(handle))
+        summary["attempted"] += 1
+        if summary["first_seed"] < 0:
+            summary["first_seed"] = seed
+        summary["last_seed"] = seed
+        if stored:
+            summary["new"] += 1
+            consecutive_failures = 0
+            if bar is not None:
+                bar.update(1)
+        else:
+            summary["failed"] += 1
+            consecutive_failures += 1
+        if bar is not None:
+            bar.set_postfix(seed=seed, failed=summary["failed"], refresh=False)
+        if consecutive_failures >= MAX_CONSECUTIVE_FAILURES:
+            raise RuntimeError(f"{folder.task}: the last {consecutive_failures} seeds all failed (up to seed "
+                               f"{seed}); is the task or its oracle broken?")
+
+
 def generate(task: str, split: str, episodes: int, out: os.PathLike | str, workers: int = 1,
              progress: bool = True, env_factory: str | Callable = DEFAULT_ENV_FACTORY) -> dict:
     """Fill ``out`` with ``episodes`` successful oracle episodes of ``task`` on ``split`` seeds.
@@ -314,8 +445,8 @@ def generate(task: str, split: str, episodes: int, out: os.PathLike | str, worke
         out: dataset folder, created if needed.
         workers: processes running episodes (each with its own environment).
         progress: show a tqdm bar (rate and ETA) on stderr.
-        env_factory: ``"module:callable"`` (or a picklable callable) making an env from
-            ``(task, split)``; the default builds ``etn.env.EtnEnv(task)``.
+        env_factory: ``"module:callable"`` (or a picklable callable) making a :class:`DemoEnv`
+            from ``(task, split)``; the default builds ``etn.env.EtnEnv(task, split=split)``.
 
     Returns:
         A flat summary dict (no task/split keys; the caller has them), e.g.
@@ -330,102 +461,39 @@ def generate(task: str, split: str, episodes: int, out: os.PathLike | str, worke
         RuntimeError: an episode raised (the message has the seed and the worker's
             traceback), or ``MAX_CONSECUTIVE_FAILURES`` seeds in a row failed.
     """
-    first, step = split_seeds(split)
-    episodes = int(episodes)
-    workers = int(workers)
-    if episodes < 0:
-        raise ValueError(f"episodes must be >= 0, got {episodes}")
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
-    if env_factory == DEFAULT_ENV_FACTORY:  # check the task before anything is written
-        from etn.tasks.registry import make_task
-
-        make_task(task)
+    episodes, workers = _check_request(task, split, episodes, workers, env_factory)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise DatasetError(out, "not a folder")
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     with folder_lock(out, "`etn demos`"):
-        clean_temp_files(out)
-        ledger = read_ledger(out)
-        if ledger is not None and (ledger["task"], ledger["split"]) != (task, split):
-            raise DatasetError(out / LEDGER_NAME, f"this folder holds {ledger['task']!r} {ledger['split']!r} "
-                                                  f"demonstrations, not {task!r} {split!r}; use another --out")
-        ds = EpisodeDir(out, task=task, split=split)
-        stored_seeds = ds.seeds()
-        wrong = [s for s in stored_seeds if (s - first) % step or s < first]
-        if wrong:
-            raise DatasetError(out, f"seeds {wrong[:5]} are not {split} seeds ({first}, {first + step}, ...)")
-        next_seed = first
-        if stored_seeds:
-            next_seed = max(next_seed, max(stored_seeds) + step)
-        failed_seeds = []
-        if ledger is not None:
-            next_seed = max(next_seed, int(ledger["next_seed"]))
-            failed_seeds = [int(s) for s in ledger["failed_seeds"]]
-        ledger = {"format_version": FORMAT_VERSION, "task": task, "split": split, "first_seed": first,
-                  "seed_step": step, "next_seed": next_seed, "failed_seeds": failed_seeds,
-                  "etn_version": etn_version()}
-        n_stored, index = len(ds), ds.next_index()
-        summary = {"out": str(out), "episodes": n_stored, "new": 0, "attempted": 0, "failed": 0,
-                   "first_seed": -1, "last_seed": -1, "next_seed": next_seed, "seconds": 0.0,
+        folder = _resume(out, task, split)
+        summary = {"out": str(out), "episodes": folder.n_stored, "new": 0, "attempted": 0, "failed": 0,
+                   "first_seed": -1, "last_seed": -1, "next_seed": folder.ledger["next_seed"], "seconds": 0.0,
                    "demos_per_s": 0.0, "workers": workers}
-        if n_stored >= episodes:
+        if folder.n_stored >= episodes:
             summary["seconds"] = time.perf_counter() - start
             return summary
-        _write_ledger(out, ledger)
-
+        _write_ledger(out, folder.ledger)
         bar = None
         if progress:
             from tqdm.auto import tqdm
 
-            bar = tqdm(total=episodes, initial=n_stored, unit="demo", desc=f"{task} {split}",
+            bar = tqdm(total=episodes, initial=folder.n_stored, unit="demo", desc=f"{task} {split}",
                        dynamic_ncols=True, smoothing=0.1)
-        runner = _InProcess(task, split, env_factory) if workers == 1 else _Pool(task, split, env_factory, workers)
-        pending: collections.deque = collections.deque()
-        lookahead = 1 if workers == 1 else 2 * workers
-        seed_to_submit = next_seed
-        consecutive_failures = 0
-        gen_start = time.perf_counter()
         try:
-            while n_stored < episodes:
-                # keep workers busy, but do not run far past what is still needed
-                while len(pending) < min(lookahead, max(1, episodes - n_stored)):
-                    pending.append((seed_to_submit, runner.submit(seed_to_submit)))
-                    seed_to_submit += step
-                seed, handle = pending.popleft()
-                result = runner.result(handle)
-                if "error" in result:
-                    raise RuntimeError(f"{task} seed {seed} raised {result['error']}\n{result['traceback']}")
-                summary["attempted"] += 1
-                if summary["first_seed"] < 0:
-                    summary["first_seed"] = seed
-                summary["last_seed"] = seed
-                if result["total_reward"] > SUCCESS_THRESHOLD:
-                    save_episode(out / episode_filename(index, seed), _to_episode(result, task, split))
-                    index += 1
-                    n_stored += 1
-                    summary["new"] += 1
-                    consecutive_failures = 0
-                    if bar is not None:
-                        bar.update(1)
-                else:
-                    failed_seeds.append(seed)
-                    summary["failed"] += 1
-                    consecutive_failures += 1
-                ledger["next_seed"] = seed + step
-                _write_ledger(out, ledger)
-                if bar is not None:
-                    bar.set_postfix(seed=seed, failed=summary["failed"], refresh=False)
-                if consecutive_failures >= MAX_CONSECUTIVE_FAILURES:
-                    raise RuntimeError(f"{task}: the last {consecutive_failures} seeds all failed (up to seed "
-                                       f"{seed}); is the task or its oracle broken?")
+            runner = _InProcess(task, split, env_factory) if workers == 1 else _Pool(task, split, env_factory, workers)
+            gen_start = time.perf_counter()
+            try:
+                _run_seeds(folder, runner, episodes, 1 if workers == 1 else 2 * workers, summary, bar)
+            finally:
+                runner.close()
         finally:
-            runner.close()
             if bar is not None:
                 bar.close()
         elapsed = time.perf_counter() - gen_start
-        summary.update(episodes=n_stored, next_seed=ledger["next_seed"], seconds=time.perf_counter() - start,
+        summary.update(episodes=folder.n_stored, next_seed=folder.ledger["next_seed"],
+                       seconds=time.perf_counter() - start,
                        demos_per_s=summary["new"] / elapsed if elapsed > 0 else 0.0)
         return summary
