@@ -109,11 +109,16 @@ def train(
     seed: int = typer.Option(0, help="seed for sampling, augmentation and initialisation"),
     augment: bool = typer.Option(True, help="random SE(2) augmentation"),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
+    threads: Optional[int] = typer.Option(None, min=1, help="torch intra-op threads (default: torch's, one per core)"),
 ) -> None:
     """Train an agent on demonstrations; checkpoints, TensorBoard and metrics.jsonl go to --out."""
     from etn.config import TrainConfig
     from etn.train import train as run_training
 
+    if threads is not None:
+        import torch
+
+        torch.set_num_threads(threads)
     try:
         config = TrainConfig(
             task=task, data=str(data), out=str(out), agent=agent, size=size, demos=demos, steps=steps,
@@ -366,6 +371,12 @@ def main(argv: list[str] | None = None) -> None:
     import os
     import sys
 
+    # OpenMP threads that sleep when idle instead of spinning. Measured (lite equivariant
+    # training step, 2-core CPU, 2 threads): alone 2.0 s spinning, 2.1-2.2 s passive; two
+    # runs side by side 9.5-12.1 s each spinning (the threads of one run spin while the
+    # other's hold the cores), 3.2-3.4 s passive. Must be set before torch is imported; an
+    # explicit OMP_WAIT_POLICY in the environment wins.
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     try:
         app(args=argv, standalone_mode=True)
     except (OSError, ValueError, RuntimeError) as err:

@@ -105,3 +105,16 @@ def test_bad_paths_get_one_error_line_and_no_traceback(demos_dir, tmp_path, case
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr and len(err_lines) == 1 and err_lines[0].startswith("error: "), proc.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_the_command_makes_idle_openmp_threads_sleep_unless_told_otherwise():
+    # Spinning OpenMP threads make two runs on one CPU each several times slower; the `etn`
+    # command asks for passive waiting before torch loads, and a user's own setting wins.
+    probe = ("import os, sys; from etn.cli import app, main; "
+             "app.command('probe')(lambda: print(os.environ.get('OMP_WAIT_POLICY'))); main(['probe'])")
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env)
+    assert out.stdout.strip() == "PASSIVE", out.stderr
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         env={**env, "OMP_WAIT_POLICY": "ACTIVE"})
+    assert out.stdout.strip() == "ACTIVE", out.stderr
