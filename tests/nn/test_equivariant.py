@@ -140,3 +140,20 @@ def test_init_not_zero_and_small_state_dict():
     fresh.load_state_dict(a.state_dict())
     x = torch.randn(1, 24, 8, 8)
     torch.testing.assert_close(fresh(x), a(x))
+
+
+def test_filter_is_reused_outside_autograd_until_the_weights_change():
+    conv = EquivariantConv(4, REGULAR, 2, REGULAR, 3, kernel_size=3)
+    with torch.no_grad():
+        first = conv.filter()
+        assert conv.filter() is first  # kept between calls (the policy's act)
+    opt = torch.optim.Adam(conv.parameters(), lr=0.1)
+    conv(torch.randn(1, 8, 9, 9)).sum().backward()  # with autograd: a fresh, differentiable filter
+    assert conv.weight.grad is not None and conv.weight.grad.abs().sum() > 0
+    opt.step()
+    with torch.no_grad():
+        after = conv.filter()
+        assert after is not first and not torch.equal(after, first)
+        torch.testing.assert_close(after, conv._expand())
+        conv.load_state_dict({k: v * 2 for k, v in conv.state_dict().items()})
+        torch.testing.assert_close(conv.filter(), conv._expand())

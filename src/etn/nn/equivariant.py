@@ -201,9 +201,26 @@ class EquivariantConv(nn.Module):
         std = (he / math.sqrt(in_fields)).expand(out_fields, in_fields, -1)
         self.weight = nn.Parameter(torch.randn(out_fields, in_fields, basis.shape[0]) * std)
         self.bias = nn.Parameter(torch.zeros(out_fields)) if bias else None
+        self._frozen = None  # (weight version key, filter), see filter()
 
     def filter(self) -> torch.Tensor:
-        """The expanded conv2d filter, (out_channels, in_channels, k, k)."""
+        """The expanded conv2d filter, (out_channels, in_channels, k, k).
+
+        Outside autograd (``torch.no_grad()``, e.g. ``Agent.act``) the filter is kept and
+        reused until the weights change (an optimiser step, ``load_state_dict``, ``.to()``):
+        the policy's repeated calls skip the expansion. With autograd on it is recomputed
+        every call, so gradients always flow to the coefficients.
+        """
+        if torch.is_grad_enabled():
+            self._frozen = None
+            return self._expand()
+        w = self.weight
+        key = (w._version, w.data_ptr(), w.dtype, w.device)
+        if self._frozen is None or self._frozen[0] != key:
+            self._frozen = (key, self._expand())
+        return self._frozen[1]
+
+    def _expand(self) -> torch.Tensor:
         # (F_out, F_in, b) x (b, o, i, k, k) -> (F_out, o, F_in, i, k, k)
         w = torch.einsum("fgb,boikl->fogikl", self.weight, self.basis.to(self.weight.dtype))
         k = self.kernel_size
