@@ -48,6 +48,10 @@ from etn.tasks.registry import make_task, task_names
 ACTION_KEYS = ("pick", "place")
 #: Highest height a heightmap cell can report (the camera clips at the bounds' top), m.
 MAX_HEIGHT = float(geometry.BOUNDS[2, 1])
+#: Observation cameras of ``EtnEnv`` (see its ``camera`` argument).
+CAMERAS = ("orthographic", "fused")
+#: Names the fused observations (stored with demonstrations made with them).
+FUSED_RENDERER = "etn.perception/fused-realsense-d415-v1"
 #: Put the bodies at rest to sleep once the scene has settled, so before each motion
 #: (``etn.sim.world.World.sleep_resting``; EtnEnv._come_to_rest).
 SLEEP_RESTING = True
@@ -67,6 +71,12 @@ class EtnEnv(gymnasium.Env):
         hz: simulation rate (Ravens' demos and tests use 480).
         split: ``"train"`` or ``"test"``: the task's mode (as Ravens' ``task.mode``; assembling-kits
             draws other shapes for ``"test"``). Use ``"test"`` to evaluate on test seeds.
+        camera: ``"orthographic"`` (the exact heightmap, ``etn.sim.camera.HeightmapCamera``) or
+            ``"fused"``: three perspective RGB-D views (Ravens' RealSense D415 poses,
+            ``etn.sim.camera.realsense_d415_views``) fused by ``etn.perception`` (unseen cells
+            filled from their neighbours), what a real multi-camera setup gives.
+        depth_noise: standard deviation (m) of Gaussian noise added to each fused view's depth
+            pixels (``camera="fused"`` only), drawn from the episode's seed.
 
     Attributes:
         task: the :class:`etn.tasks.Task`; ``world``: the :class:`etn.sim.World`.
@@ -79,9 +89,15 @@ class EtnEnv(gymnasium.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
-    def __init__(self, task: str, render_mode: str | None = None, hz: int = 480, split: str = "train"):
+    def __init__(self, task: str, render_mode: str | None = None, hz: int = 480, split: str = "train",
+                 camera: str = "orthographic", depth_noise: float = 0.0):
         if split not in ("train", "test"):
             raise ValueError(f"split must be 'train' or 'test', got {split!r}")
+        if camera not in CAMERAS:
+            raise ValueError(f"camera must be one of {', '.join(CAMERAS)}, got {camera!r}")
+        if not (math.isfinite(depth_noise) and depth_noise >= 0) or (depth_noise and camera != "fused"):
+            raise ValueError(f"depth_noise must be a finite value >= 0, and only with camera='fused'; got "
+                             f"{depth_noise!r} with camera={camera!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, "
                              f"got {render_mode!r}")
@@ -93,8 +109,12 @@ class EtnEnv(gymnasium.Env):
         from etn.sim.camera import RENDERER
         from etn.sim.world import World
 
+        self.camera, self.depth_noise = camera, float(depth_noise)
+        self._views = None  # the fused camera's PerspectiveCameras, built on first use
+        self._noise_rng = np.random.default_rng(0)
         #: Identifies the observation renderer (stored with demonstrations).
-        self.renderer = RENDERER
+        self.renderer = RENDERER if camera == "orthographic" else (
+            f"{FUSED_RENDERER}" + (f"+depth-noise-{self.depth_noise:g}m" if self.depth_noise else ""))
         self.world = World(hz=hz, effector=self.task.effector, solver_iterations=self.task.solver_iterations)
         self._sleeps = SLEEP_RESTING and self.task.effector == "suction"
         self._bounds = geometry.BOUNDS.astype(np.float32)
@@ -126,6 +146,7 @@ class EtnEnv(gymnasium.Env):
         self._come_to_rest()
         # The oracle has its own stream, derived from the seed, so demos are reproducible.
         self._oracle_rng = np.random.default_rng([self._seed, 1])
+        self._noise_rng = np.random.default_rng([self._seed, 2])
         return self._observe(), self._info()
 
     def step(self, action):
@@ -191,13 +212,27 @@ class EtnEnv(gymnasium.Env):
     def _observe(self) -> dict[str, np.ndarray]:
         from etn.sim import camera
 
-        self._last = camera.render(self.world)
+        self._last = camera.render(self.world) if self.camera == "orthographic" else self._fused()
         return {
             "color": self._last["color"].copy(),
             "depth": self._last["depth"].copy(),
             "pixel_size": np.array(geometry.PIXEL_SIZE, dtype=np.float32),
             "bounds": self._bounds.copy(),
         }
+
+    def _fused(self) -> dict[str, np.ndarray]:
+        from etn.perception import heightmap_from_cameras
+        from etn.sim.camera import PerspectiveCamera, realsense_d415_views
+
+        if self._views is None:
+            self._views = [PerspectiveCamera(spec) for spec in realsense_d415_views()]
+        images = [view.render(self.world) for view in self._views]
+        depths = [im["depth"] for im in images]
+        if self.depth_noise:
+            depths = [np.where(d > 0, d + self._noise_rng.normal(0.0, self.depth_noise, d.shape), 0.0)
+                      for d in depths]
+        return heightmap_from_cameras([im["color"] for im in images], depths, [v.k for v in self._views],
+                                      [v.t for v in self._views], fill=True)
 
     def _info(self, **extra) -> dict:
         return {"task": self.task_name, "seed": self._seed, "total_reward": float(self.task.total),

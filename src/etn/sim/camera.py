@@ -31,6 +31,7 @@ image, and the arm may wait low over the scene (the suction primitive retreats o
 from __future__ import annotations
 
 from contextlib import contextmanager
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -157,3 +158,98 @@ def render(world) -> dict[str, np.ndarray]:
     if _DEFAULT is None:
         _DEFAULT = HeightmapCamera()
     return _DEFAULT.render(world)
+
+
+# --------------------------------------------------------------------------- perspective RGB-D
+@dataclass(frozen=True)
+class CameraSpec:
+    """A pinhole RGB-D camera: what a calibrated real one gives (``etn.perception``'s model).
+
+    image_size: (rows, cols). intrinsics: K (3, 3), pixel (r, c) centred at image
+    coordinates (c, r). extrinsics: T (4, 4), camera frame (x right, y down, z forward)
+    -> world (robot base) frame. near, far: clipping distances (m) along the optical axis.
+    """
+
+    image_size: tuple[int, int]
+    intrinsics: tuple
+    extrinsics: tuple
+    near: float = 0.01
+    far: float = 10.0
+
+    @classmethod
+    def looking_from(cls, position, euler, image_size=(480, 640), focal=450.0, **kwargs) -> "CameraSpec":
+        """A camera at ``position`` (m) whose frame is the PyBullet Euler rotation ``euler`` (rad)."""
+        import pybullet
+
+        rows, cols = image_size
+        rotation = np.array(pybullet.getMatrixFromQuaternion(pybullet.getQuaternionFromEuler(euler))).reshape(3, 3)
+        t = np.eye(4)
+        t[:3, :3], t[:3, 3] = rotation, position
+        k = ((focal, 0.0, cols / 2), (0.0, focal, rows / 2), (0.0, 0.0, 1.0))
+        return cls(tuple(image_size), k, tuple(map(tuple, t)), **kwargs)
+
+
+def realsense_d415_views() -> tuple[CameraSpec, ...]:
+    """The three RealSense D415 views Ravens fuses (front, left, right of the workspace).
+
+    Facts from google-research/ravens (``ravens/tasks/cameras.py``): 640x480 images, focal
+    length 450 px, principal point at the image centre, positions (1, 0, 0.75),
+    (0, 0.5, 0.75), (0, -0.5, 0.75) m with PyBullet Euler angles (pi/4, pi, -pi/2),
+    (pi/4.5, pi, pi/4), (pi/4.5, pi, 3 pi/4).
+    """
+    pi = np.pi
+    return (CameraSpec.looking_from((1.0, 0.0, 0.75), (pi / 4, pi, -pi / 2)),
+            CameraSpec.looking_from((0.0, 0.5, 0.75), (pi / 4.5, pi, pi / 4)),
+            CameraSpec.looking_from((0.0, -0.5, 0.75), (pi / 4.5, pi, 3 * pi / 4)))
+
+
+class PerspectiveCamera:
+    """Renders a :class:`CameraSpec`'s colour and depth images of a world (TinyRenderer).
+
+    ``render(world) -> {"color": uint8 (rows, cols, 3), "depth": float32 (rows, cols)}``, depth
+    in metres along the optical axis, as an RGB-D driver reports it. As for the heightmap
+    camera, the robot and its tool are hidden and the table (which has no visual shape)
+    is drawn analytically: a pixel that sees nothing sees the table plane z = 0, in
+    ``TABLE_RGB``; beyond ``far`` it has no measurement (depth 0).
+    """
+
+    def __init__(self, spec: CameraSpec):
+        self.spec = spec
+        rows, cols = spec.image_size
+        k, t = np.asarray(spec.intrinsics, dtype=np.float64), np.asarray(spec.extrinsics, dtype=np.float64)
+        self.k, self.t = k, t
+        n, f = spec.near, spec.far
+        fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
+        # OpenGL camera (y up, looking down -z) = the camera frame with y and z flipped.
+        view = np.linalg.inv(t @ np.diag([1.0, -1.0, -1.0, 1.0]))
+        proj = np.array([
+            [2 * fx / cols, 0, 1 - 2 * cx / cols, 0],
+            [0, 2 * fy / rows, 2 * cy / rows - 1, 0],
+            [0, 0, -(f + n) / (f - n), -2 * f * n / (f - n)],
+            [0, 0, -1, 0],
+        ])
+        self.view, self.proj = view.T.reshape(-1).tolist(), proj.T.reshape(-1).tolist()
+        r, c = np.mgrid[0:rows, 0:cols]
+        rays = np.stack([(c - cx) / fx, (r - cy) / fy, np.ones_like(c, dtype=np.float64)], axis=-1)
+        down = (rays @ t[:3, :3].T)[..., 2]  # world z change per metre of optical depth
+        with np.errstate(divide="ignore"):
+            table = np.where(down < 0, -t[2, 3] / down, 0.0)
+        self._table_depth = np.where(table <= f, table, 0.0).astype(np.float32)
+
+    def render(self, world) -> dict[str, np.ndarray]:
+        p = world.p
+        rows, cols = self.spec.image_size
+        with _hidden(p, world.camera_hidden_ids):
+            _, _, rgba, zbuf, seg = p.getCameraImage(
+                cols, rows, viewMatrix=self.view, projectionMatrix=self.proj,
+                renderer=p.ER_TINY_RENDERER, **LIGHT)
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(rows, cols, 4)
+        zbuf = np.asarray(zbuf, dtype=np.float64).reshape(rows, cols)
+        seg = np.asarray(seg, dtype=np.int32).reshape(rows, cols)
+        n, f = self.spec.near, self.spec.far
+        depth = (f * n / (f - (f - n) * zbuf)).astype(np.float32)
+        table = (seg < 0) | (seg == world.ground_id)
+        color = rgba[..., :3].copy()
+        color[table] = TABLE_RGB
+        depth[table] = self._table_depth[table]
+        return {"color": color, "depth": depth}
