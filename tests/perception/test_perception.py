@@ -151,3 +151,19 @@ def test_depth_noise_is_drawn_from_the_episode_seed():
         EtnEnv("block-insertion", camera="pinhole")
     with pytest.raises(ValueError, match="only with camera='fused'"):
         EtnEnv("block-insertion", depth_noise=0.01)
+
+
+def test_the_readme_camera_example_runs_as_written(capsys):
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    block = readme.split("<!-- readme-cameras -->", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    scope: dict = {}
+    exec(compile(block, "README.md", "exec"), scope)
+    scope["env"].close()
+    assert "of the cells seen" in capsys.readouterr().out
+    obs = scope["obs"]
+    assert obs["color"].shape == (320, 160, 3) and obs["depth"].shape == (320, 160)
+    from etn.policy import validate_observation
+
+    validate_observation(obs)  # what the policy checks before acting
