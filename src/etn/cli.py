@@ -249,7 +249,9 @@ def bench_model(
         )
     except ValueError as err:
         _fail(str(err))
-    _emit(command="bench-model", rows=len(rows))
+    ratios = ",".join(f"{r['size']}/b{r['batch']}:{r['vs_transporter']:.2f}" for r in rows
+                      if r["agent"] == "equivariant" and r.get("vs_transporter") is not None)
+    _emit(command="bench-model", rows=len(rows), **({"ratio": ratios} if ratios else {}))
 
 
 @bench_app.command("learn")

@@ -1,5 +1,6 @@
 """The model benchmark's plumbing: rows, ratios, memory, interleaving, errors and the table."""
 
+import json
 import math
 
 import pytest
@@ -119,3 +120,19 @@ def test_unknown_names_are_rejected():
         bench.run(agents=("nope",))
     with pytest.raises(ValueError):
         bench.run(sizes=("huge",))
+
+
+def test_the_command_ends_with_the_equivariant_over_transporter_ratios(monkeypatch, tmp_path):
+    from typer.testing import CliRunner
+
+    from etn.cli import app
+
+    monkeypatch.setattr(registry, "build_networks", _tiny_models)
+    out = CliRunner().invoke(app, ["bench", "model", "--sizes", "lite", "--agents", "equivariant,transporter",
+                                   "--batches", "1", "--repeats", "1", "--warmup", "0", "--threads", "1",
+                                   "--json", str(tmp_path / "rows.json")])
+    assert out.exit_code == 0, out.output
+    last = out.output.strip().splitlines()[-1]
+    rows = json.loads((tmp_path / "rows.json").read_text())
+    eq = next(r for r in rows if r["agent"] == "equivariant")
+    assert last.startswith("command=bench-model") and f"ratio=lite/b1:{eq['vs_transporter']:.2f}" in last

@@ -440,5 +440,7 @@ def main(
     rows = run(sizes, agents, device, repeats, batches, warmup, budget_s=budget_s, threads=threads, progress=progress)
     console.print(table(rows))
     if json_out is not None:
-        Path(json_out).write_text(json.dumps(rows, indent=1))
+        from etn.io import atomic_write_text
+
+        atomic_write_text(Path(json_out), json.dumps(rows, indent=1))
     return rows
