@@ -5,7 +5,7 @@ import torch
 
 from etn.agents.registry import AGENTS, agent_names, build_networks
 from etn.models.registry import build_models, model_config
-from etn.models.transporter import TransporterPickRotated, TransporterPlace
+from etn.models.transporter import TransporterGoalSplitPlace, TransporterPickRotated, TransporterPlace
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -19,7 +19,7 @@ def test_every_agent_builds_with_its_roles():
         models = build_networks(name, "lite")
         assert set(models) == ({"pick", "place", "pick_angle"} if spec.gripper and spec.pick == "equivariant"
                                else {"pick", "place"}), name
-        is_transporter_place = isinstance(models["place"], TransporterPlace)
+        is_transporter_place = isinstance(models["place"], (TransporterPlace, TransporterGoalSplitPlace))
         assert is_transporter_place == (spec.place == "transporter")
         assert models["place"].n_rotations == 36
     assert isinstance(build_networks("transporter-gripper", "lite")["pick"], TransporterPickRotated)

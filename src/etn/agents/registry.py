@@ -23,7 +23,9 @@ class AgentSpec:
     """Which pick and place models an agent uses.
 
     pick, place: "equivariant" or "transporter". gripper: parallel-jaw (pick angle) or
-    suction. group_order: C_n of the equivariant parts' hidden layers (paper: 6).
+    suction. group_order: C_n of the equivariant parts' hidden layers (paper: 6). goal:
+    None, or how a goal image o_g conditions the networks ("stack": o_t || o_g as every
+    network's input; "split": Transporter-Goal-Split), see ``etn.models.registry.GOALS``.
     """
 
     name: str
@@ -32,6 +34,7 @@ class AgentSpec:
     gripper: bool = False
     group_order: int = 6
     description: str = ""
+    goal: str | None = None
 
 
 AGENTS: dict[str, AgentSpec] = {
@@ -50,6 +53,12 @@ AGENTS: dict[str, AgentSpec] = {
             gripper=True,
             description="parallel jaw: f_p + f_theta (C36/C2) + place",
         ),
+        AgentSpec("equivariant-goal-stack", "equivariant", "equivariant", goal="stack",
+                  description="goal-conditioned: Equivariant Transporter on o_t || o_g"),
+        AgentSpec("transporter-goal-stack", "transporter", "transporter", goal="stack",
+                  description="goal-conditioned baseline: Transporter on o_t || o_g"),
+        AgentSpec("transporter-goal-split", "transporter", "transporter", goal="split",
+                  description="goal-conditioned baseline: goal features gate the Transporter's place"),
         AgentSpec(
             "transporter-gripper",
             "transporter",
@@ -75,7 +84,7 @@ def spec(name: str) -> AgentSpec:
 def build_networks(name: str, size: str = "default") -> dict[str, nn.Module]:
     """The modules ("pick", "place", maybe "pick_angle") of agent ``name`` at ``size``."""
     s = spec(name)
-    return build_models(s.pick, s.place, gripper=s.gripper, size=size, group_order=s.group_order)
+    return build_models(s.pick, s.place, gripper=s.gripper, size=size, group_order=s.group_order, goal=s.goal)
 
 
 def build_agent(config) -> tuple[Agent, ActionCoder]:

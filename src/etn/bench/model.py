@@ -167,9 +167,10 @@ class _Agent:
         import torch
 
         from etn.agents.agent import Agent
-        from etn.agents.registry import build_networks
+        from etn.agents.registry import AGENTS, build_networks
 
         self.name, self.size, self.device = name, size, device
+        self.channels = 8 if AGENTS[name].goal else 4  # goal agents take o_t || o_g
         t0 = time.perf_counter()
         models = build_networks(name, size)
         self.agent = Agent(pick=models["pick"], place=models["place"], angle=models.get("pick_angle")).to(device)
@@ -320,6 +321,9 @@ def _run(sizes, agents, dev, repeats, batches, warmup, budget_s, h, w, seed, pro
             # The same observations and labels for every agent.
             obs = torch.randn(batch, 4, h, w, generator=g).to(dev)
             labels = _labels(batch, h, w, 36, g, dev)
+            # goal-conditioned agents take o_t || o_g: the same scene and a goal image after it
+            goal = torch.randn(batch, 4, h, w, generator=g).to(dev)
+            inputs = {a: obs if ag.channels == 4 else torch.cat([obs, goal], 1) for a, ag in built.items()}
             # Interleave within each comparison group (suction agents with the Transporter,
             # gripper agents with the Transporter gripper): the gripper baseline's long steps
             # would otherwise make every round minutes long and the load drift within it.
@@ -329,12 +333,12 @@ def _run(sizes, agents, dev, repeats, batches, warmup, budget_s, h, w, seed, pro
             acts, steps = {}, {}
             for members in groups.values():
                 if i == 0:
-                    obs1 = obs[:1].clone()
+                    ones = {a: inputs[a][:1].clone() for a in members}
                     acts.update(_interleaved(
-                        {a: (lambda ag=built[a]: ag.act(obs1)) for a in members}, dev, warmup, repeats, budget_s
+                        {a: (lambda ag=built[a], x=ones[a]: ag.act(x)) for a in members}, dev, warmup, repeats, budget_s
                     ))
                 steps.update(_interleaved(
-                    {a: (lambda ag=built[a]: ag.train_step(obs, labels)) for a in members},
+                    {a: (lambda ag=built[a], x=inputs[a]: ag.train_step(x, labels)) for a in members},
                     dev, max(warmup, 1), repeats, budget_s,
                 ))
             for a, ag in built.items():
@@ -359,7 +363,7 @@ def _run(sizes, agents, dev, repeats, batches, warmup, budget_s, h, w, seed, pro
                 rows.append(row)
                 if progress is not None:
                     progress(row)
-            del obs, labels
+            del obs, goal, inputs, labels
         del built
         _trim_heap()
     return rows

@@ -22,6 +22,8 @@ class ModelConfig:
     angle_crop_size: even diameter of f_theta's crop (s+1 pixels, centred on the pick pixel).
     angle_widths: quotient fields of f_theta (lift, block 1, blocks 2-3 and convs).
     kernel_size: of all 3x3 equivariant convs; angle_lift_kernel: f_theta's first layer.
+    in_channels: trivial input channels of f_p, phi, psi and f_theta: 4 (RGB-D), or 8 for the
+        goal-stack agents (o_t || o_g, the goal image's RGB-D after the scene's).
     """
 
     group_order: int = 6
@@ -34,6 +36,7 @@ class ModelConfig:
     angle_widths: tuple[int, int, int] = (8, 16, 32)
     kernel_size: int = 3
     angle_lift_kernel: int = 5
+    in_channels: int = 4
 
     def __post_init__(self):
         if self.crop_size % 16:

@@ -14,7 +14,7 @@ __all__ = ["EquivariantPick"]
 class EquivariantPick(nn.Module):
     """f_p: observation -> pick-position logits, C_n-equivariant (paper eq. f_p(T_g o) = T_g f_p(o)).
 
-    forward(obs (B, 4, H, W) float, from ``preprocess``) -> logits (B, H, W).
+    forward(obs (B, C, H, W) float, from ``preprocess``; C = ``config.in_channels``) -> logits (B, H, W).
     The image-wide softmax is left to the loss / the policy
     (p(u, v) = softmax(logits.flatten(1))). H and W must be multiples of 16.
     """
@@ -23,7 +23,7 @@ class EquivariantPick(nn.Module):
         super().__init__()
         self.config = config or ModelConfig()
         c = self.config
-        self.net = EquivariantUNet(c.group_order, 4, 1, c.unet_widths, c.kernel_size)
+        self.net = EquivariantUNet(c.group_order, c.in_channels, 1, c.unet_widths, c.kernel_size)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(obs)[:, 0]

@@ -18,7 +18,7 @@ __all__ = ["EquivariantPickAngle"]
 class EquivariantPickAngle(nn.Module):
     """f_theta: gripper-angle logits at a pick pixel.
 
-    forward(obs (B, 4, H, W), pick_uv (B, 2) long (row, col)) -> logits (B, m), m = n_pick_angles.
+    forward(obs (B, C, H, W), pick_uv (B, 2) long (row, col)) -> logits (B, m), m = n_pick_angles.
     Bin j is the gripper angle j * pi / m in the image frame, counter-clockwise as
     displayed (angles pi apart are the same grasp: bilateral symmetry). Softmax over
     the m bins is left to the loss.
@@ -42,7 +42,7 @@ class EquivariantPickAngle(nn.Module):
         a0, a1, a2 = c.angle_widths
         k = c.kernel_size
         self.radius = c.angle_crop_size // 2
-        self.lift = EquivariantConv(n, TRIVIAL, 4, QUOTIENT, a0, c.angle_lift_kernel)
+        self.lift = EquivariantConv(n, TRIVIAL, c.in_channels, QUOTIENT, a0, c.angle_lift_kernel)
         self.blocks = nn.ModuleList(
             [ResidualBlock(n, a, b, QUOTIENT, k) for a, b in ((a0, a0), (a0, a1), (a1, a2))]
         )
@@ -50,9 +50,9 @@ class EquivariantPickAngle(nn.Module):
         self.head = EquivariantConv(n, QUOTIENT, a2, QUOTIENT, 1, k)
 
     def forward_crop(self, crop: torch.Tensor) -> torch.Tensor:
-        """crop (B, 4, S, S), S odd (centred on the pick pixel) -> logits (B, m)."""
+        """crop (B, C, S, S), S odd (centred on the pick pixel) -> logits (B, m)."""
         if crop.dim() != 4 or crop.shape[-1] != crop.shape[-2] or crop.shape[-1] % 2 == 0:
-            raise ValueError(f"expected square odd crops (B, 4, S, S), got {tuple(crop.shape)}")
+            raise ValueError(f"expected square odd crops (B, C, S, S), got {tuple(crop.shape)}")
         h = F.relu(self.lift(crop))
         for block in self.blocks:
             h = block(max_pool(h))

@@ -20,13 +20,13 @@ __all__ = ["EquivariantPlace"]
 class EquivariantPlace(nn.Module):
     """Pick-conditioned place logits, C_n x C_n-equivariant (the paper's Proposition 2).
 
-    forward(obs (B, 4, H, W), pick_uv (B, 2) long (row, col)) -> logits (B, R, H, W),
+    forward(obs (B, C, H, W), pick_uv (B, 2) long (row, col)) -> logits (B, R, H, W), C = config.in_channels,
     R = n_rotations. logits[b, k, u, v] scores placing the picked object's crop centre at
     pixel (u, v) with the object rotated by image angle +2*pi*k/R (counter-clockwise as
     displayed). Softmax over all R*H*W entries is left to the loss.
 
     Computation (r = crop_size / 2, S = 2r + 1):
-      c   = crop_around(obs, pick_uv, r)             (B, 4, S, S), centred on the pick pixel
+      c   = crop_around(obs, pick_uv, r)             (B, C, S, S), centred on the pick pixel
       phi(pad(obs, r))                               (B, k, H+2r, W+2r)
       Psi = lift(disk * psi(c), R)                   (B, R, k, S, S), rotations +2*pi*i/R
       logits = correlate(phi, Psi) / sqrt(k * S^2)   (B, R, H, W) -- valid correlation of a
@@ -51,8 +51,8 @@ class EquivariantPlace(nn.Module):
         c = self.config
         self.radius = c.crop_size // 2
         self.n_rotations = c.n_rotations
-        self.phi = EquivariantUNet(c.group_order, 4, c.place_channels, c.unet_widths, c.kernel_size)
-        self.psi = EquivariantUNet(c.group_order, 4, c.place_channels, c.unet_widths, c.kernel_size)
+        self.phi = EquivariantUNet(c.group_order, c.in_channels, c.place_channels, c.unet_widths, c.kernel_size)
+        self.psi = EquivariantUNet(c.group_order, c.in_channels, c.place_channels, c.unet_widths, c.kernel_size)
         side = 2 * self.radius + 1
         self.scale = 1.0 / math.sqrt(c.place_channels * side * side)
         # Psi's support must not depend on the rotation: rotating a square kernel cuts its
@@ -62,20 +62,20 @@ class EquivariantPlace(nn.Module):
         self.register_buffer("disk", ((yy**2 + xx**2) <= self.radius**2).float()[None, None], persistent=False)
 
     def crop(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
-        """The place crop c, (B, 4, crop_size + 1, crop_size + 1), centred on the pick pixel."""
+        """The place crop c, (B, C, crop_size + 1, crop_size + 1), centred on the pick pixel."""
         return crop_around(obs, pick_uv, self.radius)
 
     def kernels(self, crop: torch.Tensor) -> torch.Tensor:
-        """Psi(c) = R_n(disk * psi(c)): (B, 4, S, S) -> (B, R, k, S, S)."""
+        """Psi(c) = R_n(disk * psi(c)): (B, C, S, S) -> (B, R, k, S, S)."""
         return lift(self.psi(crop) * self.disk, self.n_rotations)
 
     def scene_features(self, obs: torch.Tensor) -> torch.Tensor:
-        """phi(pad(o)): (B, 4, H, W) -> (B, k, H + 2r, W + 2r)."""
+        """phi(pad(o)): (B, C, H, W) -> (B, k, H + 2r, W + 2r)."""
         r = self.radius
         return self.phi(F.pad(obs, (r, r, r, r)))
 
     def place_logits_from_crop(self, obs: torch.Tensor, crop: torch.Tensor) -> torch.Tensor:
-        """Place logits for an explicit crop: obs (B, 4, H, W), crop (B, 4, S, S) -> (B, R, H, W)."""
+        """Place logits for an explicit crop: obs (B, C, H, W), crop (B, C, S, S) -> (B, R, H, W)."""
         side = 2 * self.radius + 1
         if crop.shape[-2:] != (side, side):
             raise ValueError(f"crop must be {side}x{side} (crop_size + 1), got {tuple(crop.shape[-2:])}")

@@ -24,11 +24,16 @@ from etn.models.config import ModelConfig
 from etn.models.pick import EquivariantPick
 from etn.models.pick_angle import EquivariantPickAngle
 from etn.models.place import EquivariantPlace
-from etn.models.transporter import TransporterPick, TransporterPickRotated, TransporterPlace
+from etn.models.transporter import TransporterGoalSplitPlace, TransporterPick, TransporterPickRotated, TransporterPlace
 
 SIZES = ("lite", "default")
 #: kinds of pick and place network
 KINDS = ("equivariant", "transporter")
+#: goal conditioning: None (no goal image), "stack" (o_t || o_g as the input of every network),
+#: "split" (Transporter-Goal-Split: a goal network gates the place features; pick on o_t || o_g)
+GOALS = (None, "stack", "split")
+#: RGB-D channels of one image after ``etn.models.preprocess``
+IMAGE_CHANNELS = 4
 
 
 def model_config(size: str, group_order: int = 6, **overrides) -> ModelConfig:
@@ -40,31 +45,43 @@ def model_config(size: str, group_order: int = 6, **overrides) -> ModelConfig:
 
 
 def build_models(pick: str, place: str, gripper: bool = False, size: str = "default", group_order: int = 6,
-                 config: ModelConfig | None = None) -> dict[str, nn.Module]:
+                 config: ModelConfig | None = None, goal: str | None = None) -> dict[str, nn.Module]:
     """The modules of a pick/place combination at ``size`` (roles: the module docstring).
 
     pick, place: "equivariant" or "transporter"; gripper: parallel-jaw (a pick angle) or
-    suction; group_order: C_n of the equivariant parts' hidden layers. ``config`` overrides
+    suction; group_order: C_n of the equivariant parts' hidden layers; goal: see ``GOALS`` (the
+    goal-conditioned networks take (B, 8, H, W) = o_t || o_g). ``config`` overrides
     the equivariant parts' config (its crop size, rotations and pick angles are used by the
     Transporter parts too).
     """
     for role, kind in (("pick", pick), ("place", place)):
         if kind not in KINDS:
             raise ValueError(f"{role} model must be one of {', '.join(KINDS)}, got {kind!r}")
-    cfg = config or model_config(size, group_order)
+    if goal not in GOALS:
+        raise ValueError(f"goal must be one of {GOALS}, got {goal!r}")
+    if goal == "split" and (pick, place, gripper) != ("transporter", "transporter", False):
+        raise ValueError("goal 'split' is the Transporter-Goal-Split baseline: transporter pick and place, suction")
+    channels = 2 * IMAGE_CHANNELS if goal else IMAGE_CHANNELS
+    cfg = config or model_config(size, group_order, in_channels=channels)
     models: dict[str, nn.Module] = {}
     if pick == "equivariant":
         models["pick"] = EquivariantPick(cfg)
         if gripper:
             models["pick_angle"] = EquivariantPickAngle(cfg)
     elif gripper:
-        models["pick"] = TransporterPickRotated(size, n_angles=cfg.n_pick_angles)
+        models["pick"] = TransporterPickRotated(size, n_angles=cfg.n_pick_angles, in_channels=channels)
     else:
-        models["pick"] = TransporterPick(size)
+        models["pick"] = TransporterPick(size, in_channels=channels)
     if place == "equivariant":
         models["place"] = EquivariantPlace(cfg)
+    elif goal == "split":
+        models["place"] = TransporterGoalSplitPlace(
+            size, n_rotations=cfg.n_rotations, crop_size=cfg.crop_size, feature_dim=cfg.place_channels,
+            scene_channels=IMAGE_CHANNELS,
+        )
     else:
         models["place"] = TransporterPlace(
-            size, n_rotations=cfg.n_rotations, crop_size=cfg.crop_size, feature_dim=cfg.place_channels
+            size, n_rotations=cfg.n_rotations, crop_size=cfg.crop_size, feature_dim=cfg.place_channels,
+            in_channels=channels,
         )
     return models

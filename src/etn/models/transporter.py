@@ -246,3 +246,54 @@ class TransporterPlace(nn.Module):
     def forward(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
         """obs (B, C, H, W), pick_uv (B, 2) -> logits (B, n_rotations, H, W)."""
         return self.place_logits_from_crop(obs, self.crop(obs, pick_uv))
+
+
+class TransporterGoalSplitPlace(nn.Module):
+    """Transporter-Goal-Split place net (Seita et al. 2021): the goal image gates both feature maps.
+
+    forward(obs (B, 8, H, W) = o_t || o_g (scene RGB-D, then goal RGB-D), pick_uv (B, 2))
+    -> logits (B, n_rotations, H, W), channel k = the picked object turned by image angle
+    +2 pi k / n_rotations (the convention of ``TransporterPlace``).
+
+    With P = pad by r = crop_size / 2 (so the valid correlation has H x W cells):
+      g       = phi_goal(P(o_g))                     (B, k, H + 2r, W + 2r)
+      f_key   = phi_key(P(o_t)) * g,  f_query = phi_query(P(o_t)) * g   (Hadamard products)
+      logits  = scale * R_n(f_query[a_pick]) * f_key (cross-correlation),
+    f_query[a_pick] being the S x S crop of f_query centred on the pick (S = crop_size + 1),
+    rotated n times about its centre (cut with a margin, as ``TransporterPlace`` does with
+    the image crop) - the features are rotated, not the image. ``scale`` as in ``TransporterPlace``.
+    """
+
+    def __init__(
+        self,
+        widths: str | Sequence[int] = "default",
+        n_rotations: int = 36,
+        crop_size: int = 64,
+        feature_dim: int = 3,
+        scene_channels: int = 4,
+        head_gain: float = 0.5,
+    ):
+        super().__init__()
+        if crop_size < 2 or crop_size % 2:
+            raise ValueError("crop_size must be even (the crop has crop_size + 1 pixels per side)")
+        self.n_rotations, self.crop_size, self.radius = n_rotations, crop_size, crop_size // 2
+        self.context_radius = math.ceil(self.radius * math.sqrt(2.0)) + 1
+        self.feature_dim, self.scene_channels = feature_dim, scene_channels
+        self.key = HourglassResNet(scene_channels, feature_dim, widths, head_gain=head_gain)  # phi_key
+        self.query = HourglassResNet(scene_channels, feature_dim, widths, head_gain=head_gain)  # phi_query
+        self.goal = HourglassResNet(scene_channels, feature_dim, widths, head_gain=head_gain)  # phi_goal
+        side = 2 * self.radius + 1
+        self.scale = 1.0 / math.sqrt(feature_dim * side * side)
+
+    def forward(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
+        c = self.scene_channels
+        if obs.dim() != 4 or obs.shape[1] != 2 * c:
+            raise ValueError(f"expected o_t || o_g, (B, {2 * c}, H, W), got {tuple(obs.shape)}")
+        r = self.radius
+        scene, goal = F.pad(obs[:, :c], (r, r, r, r)), F.pad(obs[:, c:], (r, r, r, r))
+        g = self.goal(goal)
+        f_key, f_query = self.key(scene) * g, self.query(scene) * g
+        context = crop_around(f_query, pick_uv + r, self.context_radius)  # pick in padded coordinates
+        side = 2 * r + 1
+        kernels = _center_crop(lift(context, self.n_rotations), side, side)  # (B, n, k, S, S)
+        return correlate(f_key, kernels) * self.scale
