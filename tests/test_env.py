@@ -171,8 +171,8 @@ def test_registered_ids_and_check_env():
         e.close()
 
 
-#: Long oracle episodes tested elsewhere (tests/tasks/test_gripper_tasks.py).
-TESTED_ELSEWHERE = ("palletizing-boxes-gripper",)
+#: Long oracle episodes tested elsewhere (tests/tasks/test_gripper_tasks.py, test_goal_tasks.py).
+TESTED_ELSEWHERE = ("palletizing-boxes-gripper", "goal-block-insertion", "goal-four-blocks", "goal-block-pyramid")
 
 
 @pytest.mark.slow

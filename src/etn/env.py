@@ -119,12 +119,19 @@ class EtnEnv(gymnasium.Env):
         self._sleeps = SLEEP_RESTING and self.task.effector == "suction"
         self._bounds = geometry.BOUNDS.astype(np.float32)
         rows, cols = geometry.HEIGHTMAP_SHAPE
-        self.observation_space = spaces.Dict({
+        image = {
             "color": spaces.Box(0, 255, (rows, cols, 3), dtype=np.uint8),
             "depth": spaces.Box(0.0, MAX_HEIGHT + 0.02, (rows, cols), dtype=np.float32),
+        }
+        #: goal-conditioned tasks add ``obs["goal"] = {"color", "depth"}``, the goal image
+        self.goal_conditioned = bool(self.task.goal_conditioned)
+        self.observation_space = spaces.Dict({
+            **image,
             "pixel_size": spaces.Box(0.0, 1.0, (), dtype=np.float32),
             "bounds": spaces.Box(-10.0, 10.0, (3, 2), dtype=np.float32),
+            **({"goal": spaces.Dict(dict(image))} if self.goal_conditioned else {}),
         })
+        self._goal: dict[str, np.ndarray] | None = None
         low = np.array([geometry.BOUNDS[0, 0], geometry.BOUNDS[1, 0], -math.pi], dtype=np.float32)
         high = np.array([geometry.BOUNDS[0, 1], geometry.BOUNDS[1, 1], math.pi], dtype=np.float32)
         self.action_space = spaces.Dict({k: spaces.Box(low, high, dtype=np.float32) for k in ACTION_KEYS})
@@ -147,6 +154,7 @@ class EtnEnv(gymnasium.Env):
         # The oracle has its own stream, derived from the seed, so demos are reproducible.
         self._oracle_rng = np.random.default_rng([self._seed, 1])
         self._noise_rng = np.random.default_rng([self._seed, 2])
+        self._goal = self._render_goal() if self.goal_conditioned else None
         return self._observe(), self._info()
 
     def step(self, action):
@@ -210,15 +218,40 @@ class EtnEnv(gymnasium.Env):
         return bool(ok), str(reason or ("done" if ok else "motion failed"))
 
     def _observe(self) -> dict[str, np.ndarray]:
-        from etn.sim import camera
-
-        self._last = camera.render(self.world) if self.camera == "orthographic" else self._fused()
-        return {
+        self._last = self._render()
+        obs = {
             "color": self._last["color"].copy(),
             "depth": self._last["depth"].copy(),
             "pixel_size": np.array(geometry.PIXEL_SIZE, dtype=np.float32),
             "bounds": self._bounds.copy(),
         }
+        if self._goal is not None:
+            obs["goal"] = {"color": self._goal["color"].copy(), "depth": self._goal["depth"].copy()}
+        return obs
+
+    def _render(self) -> dict[str, np.ndarray]:
+        from etn.sim import camera
+
+        return camera.render(self.world) if self.camera == "orthographic" else self._fused()
+
+    def _render_goal(self) -> dict[str, np.ndarray]:
+        """The goal image, as a user makes one: the task's goal arrangement built in the scene
+        (bodies moved to their goal poses, flat, at their goal heights), rendered with the
+        observation camera, then every body put back where it rested. Nothing else (no
+        marks, no target bodies) is drawn into it."""
+        p = self.world.p
+        saved = [(body, *p.getBasePositionAndOrientation(body)) for body, _, _ in self.task.goal_arrangement]
+        try:
+            for body, (x, y, yaw), height in self.task.goal_arrangement:
+                z = p.getBasePositionAndOrientation(body)[0][2] if height is None else height
+                p.resetBasePositionAndOrientation(body, (float(x), float(y), float(z)),
+                                                  p.getQuaternionFromEuler((0.0, 0.0, float(yaw))))
+            image = self._render()
+        finally:
+            for body, position, orientation in saved:
+                p.resetBasePositionAndOrientation(body, position, orientation)
+                p.resetBaseVelocity(body, (0, 0, 0), (0, 0, 0))
+        return {"color": image["color"], "depth": image["depth"]}
 
     def _fused(self) -> dict[str, np.ndarray]:
         from etn.perception import heightmap_from_cameras

@@ -31,7 +31,8 @@ def world():
 
 
 def test_registry_names_and_limits():
-    ravens = [n for n in ALL if not n.endswith("-gripper")]  # the variants: tests/tasks/test_gripper_tasks.py
+    # the variants: tests/tasks/test_gripper_tasks.py; the goal-conditioned tasks: test_goal_tasks.py
+    ravens = [n for n in ALL if not n.endswith("-gripper") and not n.startswith("goal-")]
     assert ravens == ["block-insertion", "place-red-in-green", "align-box-corner", "stack-block-pyramid",
                       "towers-of-hanoi", "assembling-kits", "packing-boxes", "palletizing-boxes", "manipulating-rope",
                       "sweeping-piles"]

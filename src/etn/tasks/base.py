@@ -172,6 +172,9 @@ class Task:
     #: "train" or "test": for tasks whose assets differ by split; only assembling-kits
     #: uses it (train shapes 0-13, test shapes 14-19), the others ignore it.
     mode = "train"
+    #: goal-conditioned tasks show the desired arrangement as a goal image instead of marks
+    #: in the scene: their ``reset`` fills ``goal_arrangement`` and the env renders it
+    goal_conditioned = False
 
     def __init__(self):
         self.goals: list[Goal] = []
@@ -180,6 +183,9 @@ class Task:
         self.sizes: dict[int, tuple[float, float, float]] = {}
         self._occupied = np.zeros(geometry.HEIGHTMAP_SHAPE, dtype=bool)
         self.rng: np.random.Generator | None = None
+        #: goal-conditioned tasks: (body, planar pose (x, y, yaw) of its frame, height of its
+        #: frame above the table or None for where it rests now) of the goal arrangement
+        self.goal_arrangement: list[tuple[int, np.ndarray, float | None]] = []
 
     # ---------------------------------------------------------------- scene
     def reset(self, world, rng: np.random.Generator) -> None:
@@ -190,6 +196,7 @@ class Task:
         self.sizes = {}
         self._occupied = np.zeros(geometry.HEIGHTMAP_SHAPE, dtype=bool)
         self.rng = rng  # the scene's generator, kept for what the task adds later (after_step)
+        self.goal_arrangement = []
 
     def after_step(self, world) -> bool:
         """Called by the environment after every action, once the scene has settled and

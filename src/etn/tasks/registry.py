@@ -22,6 +22,10 @@ TASKS: dict[str, str] = {
     "align-box-corner-gripper": "etn.tasks.gripper_variants:AlignBoxCornerGripper",
     "stack-block-pyramid-gripper": "etn.tasks.gripper_variants:StackBlockPyramidGripper",
     "palletizing-boxes-gripper": "etn.tasks.gripper_variants:PalletizingBoxesGripper",
+    # Goal-conditioned tasks (the paper's Table 3): the target is shown by a goal image.
+    "goal-block-insertion": "etn.tasks.goal_block_insertion:GoalBlockInsertion",
+    "goal-block-pyramid": "etn.tasks.goal_block_pyramid:GoalBlockPyramid",
+    "goal-four-blocks": "etn.tasks.goal_four_blocks:GoalFourBlocks",
 }
 
 
