@@ -18,11 +18,15 @@ def make_env(task: str, **kwargs):
     return _make_env(task, **kwargs)
 
 
-def load_policy(path, device: str = "auto"):
-    """Load a trained policy from a run folder or checkpoint file (no simulator import)."""
+def load_policy(path, device: str = "auto", checkpoint="last"):
+    """Load a trained policy from a run folder or checkpoint file (no simulator import).
+
+    ``checkpoint``: ``"last"`` (default), ``"best"`` (best validation step) or a step number;
+    see ``etn.policy.load_policy``.
+    """
     from etn.policy import load_policy as _load_policy
 
-    return _load_policy(path, device=device)
+    return _load_policy(path, device=device, checkpoint=checkpoint)
 
 
 def _register() -> None:

@@ -1,4 +1,4 @@
-"""The ``etn`` command line: tasks, demos, show, train, evaluate, plot, doctor, bench.
+"""The ``etn`` command line: tasks, demos, import, show, train, evaluate, plot, doctor, bench.
 
 Every subcommand ends by printing one line of ``key=value`` pairs (for scripts).
 Heavy imports happen inside the commands so ``etn --help`` is instant.
@@ -21,6 +21,9 @@ app = typer.Typer(
 )
 bench_app = typer.Typer(help="Benchmarks (not tests): simulator, models, learning.", no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
+import_app = typer.Typer(help="Convert demonstrations made elsewhere into etn datasets (docs/DATA.md).",
+                         no_args_is_help=True)
+app.add_typer(import_app, name="import")
 
 
 def _emit(**fields) -> None:
@@ -64,6 +67,29 @@ def demos(
     except ValueError as err:
         _fail(str(err))
     _emit(command="demos", task=task, split=split, **result)
+
+
+@import_app.command("npz")
+def import_npz(
+    src: Path = typer.Argument(..., help="folder of per-episode .npz files (color, depth, pick, place, reward?)"),
+    dst: Path = typer.Argument(..., help="dataset folder to create (new or empty)"),
+    task: str = typer.Option(..., help="task name stored with the episodes (`etn train` needs one of `etn tasks`)"),
+    split: str = typer.Option("train", help="split name stored with the episodes"),
+    source: str = typer.Option("imported", help="where the demonstrations come from (stored as meta source)"),
+) -> None:
+    """Convert a folder of per-episode .npz files into an etn dataset (every step checked)."""
+    from etn.data.npz_import import import_npz as run_import
+    from etn.io import warn
+    from etn.tasks.registry import task_names
+
+    if task not in task_names():
+        warn(f"{task!r} is not one of etn's tasks (`etn tasks`): `etn train` needs one, as the task decides "
+             f"the end effector and the validation scenes")
+    try:
+        result = run_import(src, dst, task, split, source=source)
+    except ValueError as err:
+        _fail(str(err))
+    _emit(command="import", format="npz", task=task, split=split, **result)
 
 
 @app.command()

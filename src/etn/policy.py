@@ -8,6 +8,7 @@ checkpoint file) without importing the simulator, so a real robot can call
 from __future__ import annotations
 
 import json
+import operator
 from pathlib import Path
 
 import numpy as np
@@ -22,10 +23,9 @@ from etn.run import best_step
 from etn.models.preprocess import preprocess
 
 
-#: Plausible heights (metres above the table): a little below it (sensor noise, a table
-#: that is not quite flat) up to the top of the workspace bounds plus this margin.
-MIN_HEIGHT = -0.01
-HEIGHT_MARGIN = 0.05
+#: Plausible heights: owned by ``etn.geometry`` (kept here by name for callers of this module).
+MIN_HEIGHT = geometry.MIN_HEIGHT
+HEIGHT_MARGIN = geometry.HEIGHT_MARGIN
 
 
 def validate_observation(obs, pixel_size: float = geometry.PIXEL_SIZE, shape=geometry.HEIGHTMAP_SHAPE,
@@ -55,62 +55,14 @@ def validate_observation(obs, pixel_size: float = geometry.PIXEL_SIZE, shape=geo
         raise ValueError(f"observation 'depth' must be float heights in metres, got {depth.dtype}")
     if not np.all(np.isfinite(depth)):
         raise ValueError(f"observation 'depth' has {int(np.sum(~np.isfinite(depth)))} NaN or infinite values")
-    ps = _pixel_size(obs["pixel_size"])
+    ps = geometry.as_pixel_size(obs["pixel_size"], "observation pixel_size")
     if not np.isclose(ps, pixel_size, rtol=1e-4):
         raise ValueError(f"observation pixel_size {ps} does not match the policy's {pixel_size}")
-    b = _bounds(obs["bounds"])
+    b = geometry.as_bounds(obs["bounds"], "observation bounds")
     if not np.allclose(b[:2], np.asarray(bounds)[:2], atol=1e-6):
         raise ValueError(f"observation bounds {b.tolist()} do not match the policy's {np.asarray(bounds).tolist()}")
-    _check_heights(depth, float(np.asarray(bounds)[2, 1]))  # the policy's workspace, not the caller's claim
-
-
-def _pixel_size(value) -> float:
-    try:
-        if value is None or isinstance(value, (str, bytes)) or np.ndim(value) != 0:
-            raise TypeError
-        ps = float(np.asarray(value, dtype=np.float64))
-    except (TypeError, ValueError):
-        raise ValueError(f"observation pixel_size must be a number (metres per cell), got {value!r}") from None
-    if not np.isfinite(ps) or ps <= 0:
-        raise ValueError(f"observation pixel_size must be a positive number of metres, got {ps}")
-    return ps
-
-
-def _bounds(value) -> np.ndarray:
-    try:
-        if value is None or isinstance(value, (str, bytes)):
-            raise TypeError
-        b = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"observation bounds must be a (3, 2) array of numbers, got {value!r}") from None
-    if b.shape != (3, 2):
-        raise ValueError(f"observation bounds must have shape (3, 2) ([[x0, x1], [y0, y1], [z0, z1]]), got {b.shape}")
-    if not np.all(np.isfinite(b)):
-        raise ValueError(f"observation bounds must be finite, got {b.tolist()}")
-    if not np.all(b[:, 0] < b[:, 1]):
-        raise ValueError(f"observation bounds need min < max in every row, got {b.tolist()}")
-    return b
-
-
-def _check_heights(depth: np.ndarray, z_max: float) -> None:
-    lo, hi = float(depth.min()), float(depth.max())
-    top = z_max + HEIGHT_MARGIN
-    if lo >= MIN_HEIGHT and hi <= top:
-        return
-    if hi > top:
-        if float(np.median(depth)) > top:
-            hint = "most cells are far above the table: heights must be measured from the table top, " \
-                   "not distances from the camera or the floor"
-        elif hi <= 1000 * top and lo >= 1000 * MIN_HEIGHT:
-            hint = "they look like millimetres: divide by 1000"
-        else:
-            hint = "some cells are far above the workspace: check the camera calibration"
-        raise ValueError(f"observation 'depth' reaches {hi:.4g} m, above the workspace top {top:.3g} m; {hint}")
-    if float(np.median(depth)) < MIN_HEIGHT or abs(lo) > abs(hi):
-        hint = "they look negated: heights are positive upwards from the table top"
-    else:
-        hint = "subtract the table's height, so that the table reads 0"
-    raise ValueError(f"observation 'depth' goes down to {lo:.4g} m, below the table ({MIN_HEIGHT} m); {hint}")
+    # the policy's workspace, not the caller's claim
+    geometry.check_heights(depth, float(np.asarray(bounds)[2, 1]), "observation 'depth'")
 
 
 class Policy:
@@ -136,8 +88,23 @@ class Policy:
         return self.plan(obs)["action"]
 
 
-def resolve_checkpoint(path: str | Path, which: str = "last") -> Path:
-    """A run folder + 'last' | 'best' | STEP -> checkpoint file; a file is returned as is."""
+def resolve_checkpoint(path: str | Path, which: str | int = "last") -> Path:
+    """The checkpoint file that ``which`` names in run folder ``path``; a file is returned as is.
+
+    ``which`` is one of
+
+    * ``"last"``: the newest checkpoint that verifies (``checkpoint.latest_valid_checkpoint``);
+      newer ones that do not are skipped with a warning naming each and why;
+    * ``"best"``: the checkpoint at the step of the run's best periodic evaluation on
+      validation seeds (``run.best_step``; ties: the earliest). A run trained without
+      ``--eval-every`` has no such curve, and a best step without a checkpoint cannot be
+      loaded: both are ``CheckpointError`` (there is no silent fallback to another step);
+    * a step number (``int``, or a ``str`` of digits): that step's checkpoint.
+
+    Raises:
+        CheckpointError: no such folder or file, no checkpoints, no evaluations for
+            ``"best"``, no checkpoint at the requested step, or an unknown ``which``.
+    """
     path = Path(path)
     if path.is_file():
         return path
@@ -153,20 +120,26 @@ def resolve_checkpoint(path: str | Path, which: str = "last") -> Path:
         return newest
     if which == "best":
         step = best_step(path)
-        if step is None or step not in ckpts:
-            return ckpts[max(ckpts)]
+        if step is None:
+            raise CheckpointError(f"{path} has no validation evaluations to pick the best checkpoint from "
+                                  f"(train with --eval-every K); use checkpoint 'last' or a step number")
+        if step not in ckpts:
+            raise CheckpointError(f"{path}: the best validation step {step} has no checkpoint "
+                                  f"(it has {sorted(ckpts)}); use 'last' or one of those steps")
         return ckpts[step]
     try:
-        step = int(which)
-    except ValueError:
-        raise CheckpointError(f"checkpoint must be last, best or a step number, got {which!r}") from None
+        if isinstance(which, bool):
+            raise TypeError
+        step = int(which) if isinstance(which, str) else operator.index(which)
+    except (TypeError, ValueError):
+        raise CheckpointError(f"checkpoint must be 'last', 'best' or a step number, got {which!r}") from None
     if step not in ckpts:
         raise CheckpointError(f"{path} has no checkpoint at step {step}; it has {sorted(ckpts)}")
     return ckpts[step]
 
 
-def load_agent(path: str | Path, which: str = "last", device: str = "auto"):
-    """(agent, coder, config, step) from a run folder or checkpoint file."""
+def load_agent(path: str | Path, which: str | int = "last", device: str = "auto"):
+    """(agent, coder, config, step) from a run folder or checkpoint file (``which``: see ``resolve_checkpoint``)."""
     ckpt = resolve_checkpoint(path, which)
     config = TrainConfig.from_dict(json.loads(read_metadata(ckpt)["config"]))
     agent, coder = build_agent(config)
@@ -174,8 +147,16 @@ def load_agent(path: str | Path, which: str = "last", device: str = "auto"):
     return agent.to(resolve_device(device)), coder, config, meta["step"]
 
 
-def load_policy(path: str | Path, device: str = "auto", checkpoint: str = "last") -> Policy:
-    """Load a trained policy from a run folder (its last checkpoint by default) or a checkpoint file."""
+def load_policy(path: str | Path, device: str = "auto", checkpoint: str | int = "last") -> Policy:
+    """Load a trained policy from a run folder or a checkpoint file (no simulator import).
+
+    Args:
+        path: a run folder (``etn train --out``) or one checkpoint file (``checkpoint`` is then ignored).
+        device: ``"auto"`` (CUDA if available), ``"cpu"`` or ``"cuda"``.
+        checkpoint: ``"last"`` (default: the newest checkpoint that verifies), ``"best"`` (the
+            step of the best validation evaluation; an error for a run without ``--eval-every``)
+            or a step number; see :func:`resolve_checkpoint`. ``Policy.step`` says which was loaded.
+    """
     device = resolve_device(device)
     agent, coder, config, step = load_agent(path, checkpoint, device)
     return Policy(agent, coder, config, device=device, step=step)

@@ -37,6 +37,30 @@ def _task_uses_gripper(task: str) -> bool:
     return make_task(task).effector == "gripper"
 
 
+def warn_if_validation_elsewhere(dataset: DemoDataset, config: TrainConfig) -> bool:
+    """Warn (``etn.io.warn``) when periodic validation would score data from elsewhere in etn's simulator.
+
+    ``eval_every`` rolls checkpoints out on validation seeds of ``config.task`` in etn's
+    simulator, and ``checkpoint="best"`` picks by that curve. For demonstrations made elsewhere
+    (``dataset.from_simulator`` is False: a real robot, another simulator) that is not the world
+    the data came from, so "best" means best in etn's simulation. Returns True if it warned.
+    """
+    if not config.eval_every or dataset.from_simulator:
+        return False
+    warn(f"{config.data} holds {', '.join(dataset.sources)} demonstrations, not etn's simulator's: --eval-every "
+         f"validates checkpoints by rolling them out in etn's simulator ({config.task}), not where the data came "
+         f"from, so the 'best' checkpoint is the best in simulation")
+    return True
+
+
+def _check_workspace(dataset: DemoDataset, coder, config: TrainConfig) -> None:
+    """The dataset's heightmap grid (x, y bounds and cell size) must be the one the agent's coder decodes to."""
+    if not (np.allclose(dataset.bounds[:2], np.asarray(coder.bounds)[:2], rtol=0, atol=1e-6)
+            and abs(dataset.pixel_size - coder.pixel_size) < 1e-9):
+        raise ValueError(f"{config.data} covers the workspace {dataset.bounds.tolist()} at {dataset.pixel_size} m "
+                         f"per cell; the agent acts on {np.asarray(coder.bounds).tolist()} at {coder.pixel_size} m")
+
+
 def train(config: TrainConfig, progress: bool = True) -> dict:
     """Train (or resume) the run described by ``config``; returns a summary dict.
 
@@ -53,6 +77,7 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     dataset = DemoDataset(config.data, config.demos, augment=config.augment)
     if dataset.metadata.get("task") not in (None, config.task):
         raise ValueError(f"{config.data} holds {dataset.metadata.get('task')} demos, not {config.task}")
+    warn_if_validation_elsewhere(dataset, config)
     config_file = config_path(out)
     if config_file.exists():
         saved = TrainConfig.load(config_file)
@@ -64,6 +89,7 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     agent, coder = build_agent(config)
+    _check_workspace(dataset, coder, config)
     agent.to(device)
     optimizer = torch.optim.Adam(agent.parameters(), lr=config.lr)
 

@@ -21,11 +21,15 @@ import torch
 
 from etn import geometry
 from etn.data.augment import random_transform
-from etn.data.episodes import EpisodeDir
+from etn.data.episodes import SIMULATOR_SOURCE, EpisodeDir, source_of
 
 
 class DemoDataset:
-    """The first ``n_episodes`` episodes of a demonstration folder as training samples."""
+    """The first ``n_episodes`` episodes of a demonstration folder as training samples.
+
+    ``sources`` lists where the used episodes come from (``etn.data.episodes.source_of``);
+    ``from_simulator`` is True when all of them are ``etn demos`` episodes of etn's simulator.
+    """
 
     def __init__(self, path: str | Path, n_episodes: int | None = None, augment: bool = True):
         episodes = EpisodeDir(path)
@@ -38,15 +42,19 @@ class DemoDataset:
             raise ValueError(f"{path} holds {len(episodes)} episodes, but {n} were requested")
         colors, depths, picks, places = [], [], [], []
         self.metadata = None
+        sources = set()
         for i in range(n):
             ep = episodes[i]
             self.metadata = self.metadata or ep.metadata
+            sources.add(source_of(ep.metadata))
             steps = len(ep.pick)
             colors.append(ep.color[:steps])
             depths.append(ep.depth[:steps])
             picks.append(ep.pick)
             places.append(ep.place)
         self.n_episodes = n
+        self.sources = sorted(sources)
+        self.from_simulator = self.sources == [SIMULATOR_SOURCE]
         self.color = torch.from_numpy(np.concatenate(colors))  # (N, H, W, 3) uint8
         self.depth = torch.from_numpy(np.concatenate(depths).astype(np.float32))  # (N, H, W)
         self.pick = np.concatenate(picks).astype(np.float64)  # (N, 3) world x, y, theta

@@ -26,24 +26,34 @@ Episode file (``np.savez_compressed``, loaded with ``allow_pickle=False``)
 =========  =======================  ==============================================
 key        dtype, shape             meaning
 =========  =======================  ==============================================
-color      uint8 (T+1, 320, 160, 3) colour heightmaps: the observation before each
-                                    action, then the final observation
-depth      float32 (T+1, 320, 160)  heights above the table in metres (same steps)
+color      uint8 (N, 320, 160, 3)   colour heightmaps: the observation before each
+                                    action, then (if recorded) the final observation
+depth      float32 (N, 320, 160)    heights above the table in metres (same steps)
 pick       float64 (T, 3)           world (x, y, theta) of each pick
 place      float64 (T, 3)           world (x, y, theta) of each place
-rewards    float32 (T,)             reward returned by each step
-seed       int64 ()                 the seed passed to ``reset``
+rewards    float32 (T,)             reward returned by each step (NaN: not recorded)
+seed       int64 ()                 the seed passed to ``reset`` (imported episodes:
+                                    a number unique in the folder)
 meta       str ()                   JSON object, see below
 =========  =======================  ==============================================
+
+N is T + 1 when the final observation (after the last action) was recorded, as in
+every ``etn demos`` episode, or T when it was not (demonstrations imported from
+elsewhere often lack it; ``Episode.has_final_obs``). Training uses observations
+0..T-1 only.
 
 ``meta`` holds: ``format_version`` (``FORMAT_VERSION``), ``task``, ``split``,
 ``seed``, ``bounds`` (3x2 list, metres), ``pixel_size`` (metres),
 ``renderer``, ``etn_version``, ``total_reward`` (sum of ``rewards``),
-``n_steps`` (T), and any extra keys a writer adds (``Episode.extra``).
+``n_steps`` (T), and any extra keys a writer adds (``Episode.extra``), among them
+``source``: where the demonstrations come from (:func:`source_of`): ``"oracle"``
+(``SIMULATOR_SOURCE``) for ``etn demos`` in etn's simulator, the
+``EpisodeWriter``'s ``source`` (``"imported"`` by default) for everything else.
 
 Observation ``t`` in an :class:`Episode` (``ep.obs(t)``) is the same dict the
 environment returns: ``{"color", "depth", "pixel_size", "bounds"}``; action
 ``t`` (``ep.action(t)``) is ``{"pick": (x, y, theta), "place": (x, y, theta)}``.
+docs/DATA.md describes the format for people bringing their own demonstrations.
 """
 
 from __future__ import annotations
@@ -72,6 +82,8 @@ __all__ = [
     "parse_filename",
     "clean_temp_files",
     "etn_version",
+    "SIMULATOR_SOURCE",
+    "source_of",
 ]
 
 #: Bumped whenever the file layout changes incompatibly.
@@ -81,6 +93,9 @@ KEYS = frozenset({"color", "depth", "pick", "place", "rewards", "seed", "meta"})
 #: Keys ``meta`` must hold.
 META_KEYS = ("format_version", "task", "split", "seed", "bounds", "pixel_size", "renderer",
              "etn_version", "total_reward", "n_steps")
+
+#: ``meta["source"]`` of the episodes ``etn demos`` makes: the oracle in etn's own simulator.
+SIMULATOR_SOURCE = "oracle"
 
 _NAME_RE = re.compile(r"^(\d{6,})-seed(\d+)\.npz$")
 #: Files in a dataset folder that are not episodes but belong there.
@@ -116,6 +131,16 @@ def etn_version() -> str:
         return __version__
 
 
+def source_of(meta: dict) -> str:
+    """Where an episode's demonstrations come from, by its metadata (``Episode.meta()``).
+
+    ``SIMULATOR_SOURCE`` (``"oracle"``) for ``etn demos`` in etn's simulator, anything else
+    (``EpisodeWriter``'s ``source``, ``"imported"`` by default) for demonstrations made
+    elsewhere. Episodes without the key predate it, when only ``etn demos`` wrote datasets.
+    """
+    return str(meta.get("source", SIMULATOR_SOURCE))
+
+
 def episode_filename(index: int, seed: int) -> str:
     """``000012-seed24.npz`` for episode index 12 of seed 24."""
     if index < 0 or seed < 0:
@@ -134,15 +159,15 @@ def parse_filename(name: str) -> tuple[int, int] | None:
 # --------------------------------------------------------------------------- episode
 @dataclasses.dataclass
 class Episode:
-    """One demonstration: T actions and the T+1 observations around them.
+    """One demonstration: T actions and the T+1 observations around them (or T, see below).
 
     ``color[t]``/``depth[t]`` is the observation the action ``pick[t]``,
-    ``place[t]`` was chosen from; ``rewards[t]`` is what that step returned;
-    index T is the final observation.
+    ``place[t]`` was chosen from; ``rewards[t]`` is what that step returned (NaN if
+    not recorded); index T, if present, is the final observation (``has_final_obs``).
     """
 
-    color: np.ndarray  # uint8 (T+1, H, W, 3)
-    depth: np.ndarray  # float32 (T+1, H, W)
+    color: np.ndarray  # uint8 (N, H, W, 3), N = T + 1 or T
+    depth: np.ndarray  # float32 (N, H, W)
     pick: np.ndarray  # float64 (T, 3)
     place: np.ndarray  # float64 (T, 3)
     rewards: np.ndarray  # float32 (T,)
@@ -172,6 +197,16 @@ class Episode:
         """Number of actions T."""
         return int(self.pick.shape[0])
 
+    @property
+    def n_obs(self) -> int:
+        """Number of observations: T + 1 with the final observation, T without."""
+        return int(self.color.shape[0]) if self.color.ndim else 0
+
+    @property
+    def has_final_obs(self) -> bool:
+        """True if the observation after the last action was recorded (index T)."""
+        return self.n_obs == self.n_steps + 1
+
     def __len__(self) -> int:
         return self.n_steps
 
@@ -180,7 +215,7 @@ class Episode:
         return float(np.sum(self.rewards, dtype=np.float64))
 
     def obs(self, t: int) -> dict:
-        """Observation ``t`` (0..T) as the environment returns it."""
+        """Observation ``t`` (0..n_obs-1) as the environment returns it."""
         return {"color": self.color[t], "depth": self.depth[t],
                 "pixel_size": self.pixel_size, "bounds": self.bounds}
 
@@ -214,9 +249,10 @@ class Episode:
         if self.depth.dtype != np.float32 or self.depth.ndim != 3:
             problems.append(f"depth must be float32 (T+1, H, W), got {self.depth.dtype} {self.depth.shape}")
         if not problems:
-            if self.color.shape[0] != t + 1 or self.depth.shape[0] != t + 1:
-                problems.append(f"{t} actions need {t + 1} observations, got color {self.color.shape[0]}, "
-                                f"depth {self.depth.shape[0]}")
+            n_color, n_depth = self.color.shape[0], self.depth.shape[0]
+            if n_color != n_depth or n_color not in (t, t + 1) or n_color == 0:
+                problems.append(f"{t} actions need {t + 1} observations (or {t} without the final one), "
+                                f"got color {n_color}, depth {n_depth}")
             if self.color.shape[1:3] != self.depth.shape[1:3]:
                 problems.append(f"color {self.color.shape[1:3]} and depth {self.depth.shape[1:3]} differ in size")
         if self.place.shape != self.pick.shape:

@@ -100,8 +100,8 @@ def show_policy(run, data, index: int = 0, step: int = 0, out_png="policy.png", 
 
     policy = load_policy(run, device=device, checkpoint=checkpoint)
     ep = load_episode_at(data, index)
-    if not 0 <= step <= ep.n_steps:
-        raise IndexError(f"step {step} out of range: episode {index} has observations 0..{ep.n_steps}")
+    if not 0 <= step < ep.n_obs:
+        raise IndexError(f"step {step} out of range: episode {index} has observations 0..{ep.n_obs - 1}")
     if ep.task != policy.config.task:
         raise ValueError(f"episode is from task {ep.task!r} but the policy was trained on {policy.config.task!r}")
     demo = (ep.pick[step], ep.place[step]) if step < ep.n_steps else None

@@ -76,7 +76,7 @@ def render_episode(ep: Episode, index: int | None = None, max_obs: int | None = 
     from matplotlib.figure import Figure
     from matplotlib.gridspec import GridSpec
 
-    n_obs = ep.n_steps + 1
+    n_obs = ep.n_obs  # T + 1, or T for an imported episode without its final observation
     shown = list(range(n_obs)) if max_obs is None or max_obs >= n_obs else \
         list(range(max_obs - 1)) + [n_obs - 1]
     n_cells = len(shown)
