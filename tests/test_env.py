@@ -172,7 +172,8 @@ def test_registered_ids_and_check_env():
 
 
 #: Long oracle episodes tested elsewhere (tests/tasks/test_gripper_tasks.py, test_goal_tasks.py).
-TESTED_ELSEWHERE = ("palletizing-boxes-gripper", "goal-block-insertion", "goal-four-blocks", "goal-block-pyramid")
+TESTED_ELSEWHERE = ("palletizing-boxes-gripper", "goal-block-insertion", "goal-four-blocks", "goal-block-pyramid",
+                    "goal-cable-align")
 
 
 @pytest.mark.slow

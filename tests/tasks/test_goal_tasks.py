@@ -10,7 +10,7 @@ from etn.env import EtnEnv
 from etn.tasks import make_task
 from etn.tasks.base import planar_pose
 
-GOAL_TASKS = ("goal-block-insertion", "goal-four-blocks", "goal-block-pyramid")
+GOAL_TASKS = ("goal-block-insertion", "goal-four-blocks", "goal-block-pyramid", "goal-cable-align")
 
 
 def _rollout(env, seed):

@@ -25,6 +25,7 @@ TASKS: dict[str, str] = {
     # Goal-conditioned tasks (the paper's Table 3): the target is shown by a goal image.
     "goal-block-insertion": "etn.tasks.goal_block_insertion:GoalBlockInsertion",
     "goal-block-pyramid": "etn.tasks.goal_block_pyramid:GoalBlockPyramid",
+    "goal-cable-align": "etn.tasks.goal_cable_align:GoalCableAlign",
     "goal-four-blocks": "etn.tasks.goal_four_blocks:GoalFourBlocks",
 }
 
