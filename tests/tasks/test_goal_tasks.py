@@ -39,7 +39,7 @@ def test_goal_image_shows_the_targets_and_the_scene_is_left_as_it_rested(task):
         # scene shows nothing there (no marks, no fixture): the target is only in the goal image
         for body, target, height in env.task.goal_arrangement:
             u, v = geometry.world_to_pixel(target[:2])
-            assert goal["depth"][u, v] > 0.015, (task, body)
+            assert goal["depth"][u, v] > 0.008, (task, body)  # blocks 4 cm, rope beads 1.2 cm
             here = planar_pose(env.world, body)
             assert np.hypot(*(here[:2] - target[:2])) > 0.02  # not already there
         # the goal is rendered without disturbing the scene: a second observation is the same
