@@ -196,8 +196,11 @@ def run_episode(env: DemoEnv, seed: int) -> dict[str, Any]:
     depths.append(np.array(obs["depth"], dtype=np.float32, copy=True))
     rewards_arr = np.asarray(rewards, dtype=np.float32)
     bounds, pixel_size = _frame(obs)
+    goal = obs.get("goal") if isinstance(obs, dict) else None  # goal-conditioned tasks: fixed per episode
     return {
         "seed": seed,
+        "goal_color": None if goal is None else np.array(goal["color"], dtype=np.uint8, copy=True),
+        "goal_depth": None if goal is None else np.array(goal["depth"], dtype=np.float32, copy=True),
         "color": np.stack(colors),
         "depth": np.stack(depths),
         "pick": np.asarray(picks, dtype=np.float64).reshape(-1, 3),
@@ -221,6 +224,7 @@ def _to_episode(result: dict, task: str, split: str) -> Episode:
     return Episode(
         color=result["color"], depth=result["depth"], pick=result["pick"], place=result["place"],
         rewards=result["rewards"], seed=result["seed"], task=task, split=split, bounds=result["bounds"],
+        goal_color=result.get("goal_color"), goal_depth=result.get("goal_depth"),
         pixel_size=result["pixel_size"], renderer=result["renderer"], etn_version=etn_version(),
         extra={"max_steps": result["max_steps"], "terminated": result["terminated"],
                "truncated": result["truncated"], "oracle_gave_up": result["oracle_gave_up"],

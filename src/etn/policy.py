@@ -20,7 +20,7 @@ from etn.checkpoint import CheckpointError, latest_valid_checkpoint, list_checkp
 from etn.config import TrainConfig, resolve_device
 from etn.io import warn
 from etn.run import best_step
-from etn.models.preprocess import preprocess
+from etn.models.preprocess import preprocess, preprocess_stacked
 
 
 #: Plausible heights: owned by ``etn.geometry`` (kept here by name for callers of this module).
@@ -65,6 +65,21 @@ def validate_observation(obs, pixel_size: float = geometry.PIXEL_SIZE, shape=geo
     geometry.check_heights(depth, float(np.asarray(bounds)[2, 1]), "observation 'depth'")
 
 
+def validate_goal(obs, bounds=geometry.BOUNDS) -> dict:
+    """The goal image ``obs["goal"] = {"color", "depth"}`` of a goal-conditioned observation,
+    checked as the scene is (same shapes, dtypes and plausible heights); ValueError otherwise."""
+    goal = obs.get("goal") if isinstance(obs, dict) else None
+    if not isinstance(goal, dict) or "color" not in goal or "depth" not in goal:
+        raise ValueError("this policy is goal-conditioned: the observation needs obs['goal'] = "
+                         "{'color': uint8 (H, W, 3), 'depth': float32 (H, W)}, the goal image")
+    try:
+        validate_observation({**goal, "pixel_size": obs["pixel_size"], "bounds": obs["bounds"]},
+                             float(obs["pixel_size"]), shape=np.shape(obs["depth"]), bounds=bounds)
+    except ValueError as err:
+        raise ValueError(f"goal image: {err}") from None
+    return goal
+
+
 class Policy:
     """A trained agent wrapped for deployment: ``act(obs) -> {"pick": (x, y, theta), "place": ...}``."""
 
@@ -78,7 +93,12 @@ class Policy:
     def plan(self, obs: dict) -> dict:
         """Like ``act`` but also returns pixel labels and the logit maps (for drawing)."""
         validate_observation(obs, self.coder.pixel_size, bounds=self.coder.bounds)
-        x = preprocess(np.asarray(obs["color"]), np.asarray(obs["depth"], dtype=np.float32)).to(self.device)
+        color, depth = np.asarray(obs["color"]), np.asarray(obs["depth"], dtype=np.float32)
+        if self.agent.goal_conditioned:
+            goal = validate_goal(obs, self.coder.bounds)
+            x = preprocess_stacked(color, depth, goal["color"], goal["depth"]).to(self.device)
+        else:  # a goal image given to a policy trained without goals is ignored
+            x = preprocess(color, depth).to(self.device)
         out = self.agent.act(x)
         out["action"] = self.coder.decode(out["pick_uv"], out["pick_bin"], out["place_uv"], out["place_bin"])
         return out

@@ -28,7 +28,7 @@ from etn.config import TrainConfig, resolve_device
 from etn.data.dataset import DemoDataset
 from etn.io import clean_temp_files, folder_lock, warn
 from etn.run import append_metrics, config_path, tensorboard_writer, truncate_metrics
-from etn.models.preprocess import preprocess
+from etn.models.preprocess import preprocess, preprocess_stacked
 
 
 def _task_uses_gripper(task: str) -> bool:
@@ -61,6 +61,19 @@ def _check_workspace(dataset: DemoDataset, coder, config: TrainConfig) -> None:
                          f"per cell; the agent acts on {np.asarray(coder.bounds).tolist()} at {coder.pixel_size} m")
 
 
+def _check_goal(dataset, agent, config) -> None:
+    """A goal-conditioned agent needs goal images (a goal task's demos), and only it can use them."""
+    from etn.tasks.registry import make_task
+
+    goal_task = bool(make_task(config.task).goal_conditioned)
+    if agent.goal_conditioned and not (goal_task and dataset.has_goal):
+        raise ValueError(f"agent {config.agent!r} is goal-conditioned: it needs a goal-conditioned task "
+                         f"(goal-*) and its demos, got {config.task} with {'' if dataset.has_goal else 'no '}goal images")
+    if not agent.goal_conditioned and (goal_task or dataset.has_goal):
+        raise ValueError(f"{config.task} is goal-conditioned: train a goal agent on it "
+                         "(equivariant-goal-stack, transporter-goal-stack, transporter-goal-split)")
+
+
 def train(config: TrainConfig, progress: bool = True) -> dict:
     """Train (or resume) the run described by ``config``; returns a summary dict.
 
@@ -90,6 +103,7 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     rng = np.random.default_rng(config.seed)
     agent, coder = build_agent(config)
     _check_workspace(dataset, coder, config)
+    _check_goal(dataset, agent, config)
     agent.to(device)
     optimizer = torch.optim.Adam(agent.parameters(), lr=config.lr)
 
@@ -122,7 +136,10 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress) -
     t0 = time.perf_counter()
     for step in range(start + 1, config.steps + 1):
         batch = dataset.batch(config.batch_size, rng)
-        obs = preprocess(batch["color"], batch["depth"]).to(device)
+        if agent.goal_conditioned:
+            obs = preprocess_stacked(batch["color"], batch["depth"], batch["goal_color"], batch["goal_depth"], device)
+        else:
+            obs = preprocess(batch["color"], batch["depth"]).to(device)
         labels = coder.labels(batch, device)
         loss, metrics = agent.loss(obs, labels)
         optimizer.zero_grad(set_to_none=True)

@@ -20,11 +20,14 @@ from torch import nn
 
 
 class Agent(nn.Module):
-    def __init__(self, pick: nn.Module, place: nn.Module, angle: nn.Module | None = None):
+    def __init__(self, pick: nn.Module, place: nn.Module, angle: nn.Module | None = None,
+                 goal_conditioned: bool = False):
         super().__init__()
         self.pick = pick
         self.place = place
         self.angle = angle
+        #: the networks take o_t || o_g (8 channels, ``preprocess_stacked``) instead of o_t
+        self.goal_conditioned = bool(goal_conditioned)
 
     # -- state for checkpoints (skip derived e2cnn tensors where the nets allow it) --
     def learnable_state_dict(self) -> dict[str, torch.Tensor]:

@@ -99,5 +99,6 @@ def build_agent(config) -> tuple[Agent, ActionCoder]:
             raise ValueError(f"agent {name!r} has no parallel-jaw gripper variant")
         name = gripper_name
     models = build_networks(name, config.size)
-    agent = Agent(pick=models["pick"], place=models["place"], angle=models.get("pick_angle"))
+    agent = Agent(pick=models["pick"], place=models["place"], angle=models.get("pick_angle"),
+                  goal_conditioned=spec(name).goal is not None)
     return agent, ActionCoder.for_networks(models)

@@ -41,6 +41,7 @@ class DemoDataset:
         if n > len(episodes):
             raise ValueError(f"{path} holds {len(episodes)} episodes, but {n} were requested")
         colors, depths, picks, places = [], [], [], []
+        goal_colors, goal_depths, owners = [], [], []
         self.metadata = None
         sources = set()
         for i in range(n):
@@ -52,6 +53,18 @@ class DemoDataset:
             depths.append(ep.depth[:steps])
             picks.append(ep.pick)
             places.append(ep.place)
+            owners.append(np.full(steps, i))
+            if ep.has_goal:
+                goal_colors.append(ep.goal_color)
+                goal_depths.append(ep.goal_depth)
+        if goal_colors and len(goal_colors) != n:
+            raise ValueError(f"{path}: {len(goal_colors)} of the first {n} episodes have a goal image; "
+                             "a dataset is goal-conditioned in all its episodes or in none")
+        #: goal-conditioned datasets: the goal image of every sample's episode (else None)
+        self.has_goal = bool(goal_colors)
+        self.goal_color = torch.from_numpy(np.stack(goal_colors)) if goal_colors else None  # (E, H, W, 3)
+        self.goal_depth = torch.from_numpy(np.stack(goal_depths).astype(np.float32)) if goal_colors else None
+        self._episode_of = np.concatenate(owners)
         self.n_episodes = n
         self.sources = sorted(sources)
         self.from_simulator = self.sources == [SIMULATOR_SOURCE]
@@ -72,15 +85,24 @@ class DemoDataset:
     def sample(self, index: int, rng: np.random.Generator) -> dict:
         """Sample ``index``, augmented with a fresh random SE(2) transform if enabled."""
         color, depth = self.color[index], self.depth[index]
+        goal = None
+        if self.has_goal:
+            e = int(self._episode_of[index])
+            goal = (self.goal_color[e], self.goal_depth[e])
         pick_uv, place_uv = self._pixel(self.pick[index][:2]), self._pixel(self.place[index][:2])
         pick_theta, place_theta = float(self.pick[index][2]), float(self.place[index][2])
         if self.augment:
             h, w = depth.shape
             t = random_transform((h, w), [pick_uv, place_uv], rng)
-            image = torch.cat([color.permute(2, 0, 1).float(), depth[None]], dim=0)
-            image = t.warp(image)
+            # the goal image turns and shifts with the scene (o_t and o_g in one frame)
+            planes = [color.permute(2, 0, 1).float(), depth[None]]
+            if goal is not None:
+                planes += [goal[0].permute(2, 0, 1).float(), goal[1][None]]
+            image = t.warp(torch.cat(planes, dim=0))
             color = image[:3].round().clamp(0, 255).to(torch.uint8).permute(1, 2, 0)
             depth = image[3]
+            if goal is not None:
+                goal = (image[4:7].round().clamp(0, 255).to(torch.uint8).permute(1, 2, 0), image[7])
             pick_uv = tuple(int(round(c)) for c in t.apply_to_pixel(pick_uv))
             place_uv = tuple(int(round(c)) for c in t.apply_to_pixel(place_uv))
             pick_theta = geometry.wrap_angle(pick_theta + t.world_yaw)
@@ -88,6 +110,7 @@ class DemoDataset:
         return {
             "color": color,
             "depth": depth,
+            **({} if goal is None else {"goal_color": goal[0], "goal_depth": goal[1]}),
             "pick_uv": torch.tensor(pick_uv, dtype=torch.long),
             "place_uv": torch.tensor(place_uv, dtype=torch.long),
             "pick_theta": torch.tensor(pick_theta, dtype=torch.float32),

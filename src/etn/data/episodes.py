@@ -35,6 +35,8 @@ rewards    float32 (T,)             reward returned by each step (NaN: not recor
 seed       int64 ()                 the seed passed to ``reset`` (imported episodes:
                                     a number unique in the folder)
 meta       str ()                   JSON object, see below
+goal_color uint8 (320, 160, 3)      goal-conditioned tasks only: the goal image o_g
+goal_depth float32 (320, 160)       (fixed for the episode; format version 2)
 =========  =======================  ==============================================
 
 N is T + 1 when the final observation (after the last action) was recorded, as in
@@ -86,10 +88,12 @@ __all__ = [
     "source_of",
 ]
 
-#: Bumped whenever the file layout changes incompatibly.
-FORMAT_VERSION = 1
-#: Arrays every episode file holds (and nothing else).
+#: Bumped whenever the file layout changes (2: optional goal images); older versions still read.
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
+#: Arrays every episode file holds; goal-conditioned episodes also hold ``GOAL_KEYS``.
 KEYS = frozenset({"color", "depth", "pick", "place", "rewards", "seed", "meta"})
+GOAL_KEYS = frozenset({"goal_color", "goal_depth"})
 #: Keys ``meta`` must hold.
 META_KEYS = ("format_version", "task", "split", "seed", "bounds", "pixel_size", "renderer",
              "etn_version", "total_reward", "n_steps")
@@ -180,9 +184,13 @@ class Episode:
     etn_version: str = dataclasses.field(default_factory=etn_version)
     format_version: int = FORMAT_VERSION
     extra: dict = dataclasses.field(default_factory=dict)
+    goal_color: np.ndarray | None = None  # uint8 (H, W, 3), goal-conditioned tasks only
+    goal_depth: np.ndarray | None = None  # float32 (H, W)
 
     def __post_init__(self) -> None:
         self.color = np.asarray(self.color)
+        if self.goal_color is not None:
+            self.goal_color, self.goal_depth = np.asarray(self.goal_color), np.asarray(self.goal_depth)
         self.depth = np.asarray(self.depth)
         self.pick = np.asarray(self.pick, dtype=np.float64).reshape(-1, 3)
         self.place = np.asarray(self.place, dtype=np.float64).reshape(-1, 3)
@@ -214,10 +222,17 @@ class Episode:
     def total_reward(self) -> float:
         return float(np.sum(self.rewards, dtype=np.float64))
 
+    @property
+    def has_goal(self) -> bool:
+        """True for goal-conditioned episodes (a goal image is stored)."""
+        return self.goal_color is not None
+
     def obs(self, t: int) -> dict:
-        """Observation ``t`` (0..n_obs-1) as the environment returns it."""
-        return {"color": self.color[t], "depth": self.depth[t],
-                "pixel_size": self.pixel_size, "bounds": self.bounds}
+        """Observation ``t`` (0..n_obs-1) as the environment returns it (with ``goal`` if stored)."""
+        obs = {"color": self.color[t], "depth": self.depth[t], "pixel_size": self.pixel_size, "bounds": self.bounds}
+        if self.has_goal:
+            obs["goal"] = {"color": self.goal_color, "depth": self.goal_depth}
+        return obs
 
     def action(self, t: int) -> dict:
         """Action ``t`` (0..T-1) as ``{"pick": (x, y, theta), "place": (x, y, theta)}``."""
@@ -263,6 +278,16 @@ class Episode:
             problems.append(f"bounds must have shape (3, 2), got {self.bounds.shape}")
         if self.seed < 0:
             problems.append(f"seed must be >= 0, got {self.seed}")
+        if (self.goal_color is None) != (self.goal_depth is None):
+            problems.append("a goal image needs both goal_color and goal_depth")
+        elif self.goal_color is not None and self.color.ndim == 4:
+            h, w = self.color.shape[1:3]
+            if self.goal_color.dtype != np.uint8 or self.goal_color.shape != (h, w, 3):
+                problems.append(f"goal_color must be uint8 ({h}, {w}, 3), got {self.goal_color.dtype} "
+                                f"{self.goal_color.shape}")
+            if self.goal_depth.dtype != np.float32 or self.goal_depth.shape != (h, w):
+                problems.append(f"goal_depth must be float32 ({h}, {w}), got {self.goal_depth.dtype} "
+                                f"{self.goal_depth.shape}")
         if problems:
             raise ValueError("invalid episode: " + "; ".join(problems))
 
@@ -289,6 +314,8 @@ def save_episode(path: os.PathLike | str, ep: Episode) -> Path:
         "rewards": np.asarray(ep.rewards, dtype=np.float32),
         "seed": np.asarray(ep.seed, dtype=np.int64),
         "meta": np.asarray(json.dumps(ep.meta(), sort_keys=True)),
+        **({} if not ep.has_goal else {"goal_color": np.ascontiguousarray(ep.goal_color, dtype=np.uint8),
+                                       "goal_depth": np.ascontiguousarray(ep.goal_depth, dtype=np.float32)}),
     })
     return path
 
@@ -309,8 +336,9 @@ def _open_npz(path: Path):
 
 def _read_meta(path: Path, npz) -> dict:
     keys = set(npz.files)
-    if keys != KEYS:
-        missing, unexpected = sorted(KEYS - keys), sorted(keys - KEYS)
+    if keys not in (KEYS, KEYS | GOAL_KEYS):
+        missing = sorted(KEYS - keys) or sorted(GOAL_KEYS - keys)  # a goal image needs both arrays
+        unexpected = sorted(keys - KEYS - GOAL_KEYS)
         raise DatasetError(path, f"not an etn episode file: missing arrays {missing}, unexpected {unexpected}")
     try:
         meta = json.loads(str(npz["meta"][()]))
@@ -321,8 +349,9 @@ def _read_meta(path: Path, npz) -> dict:
     missing = [k for k in META_KEYS if k not in meta]
     if missing:
         raise DatasetError(path, f"metadata lacks {missing}")
-    if meta["format_version"] != FORMAT_VERSION:
-        raise DatasetError(path, f"format version {meta['format_version']}, this etn reads {FORMAT_VERSION}")
+    if meta["format_version"] not in READABLE_VERSIONS:
+        raise DatasetError(path, f"format version {meta['format_version']}, this etn reads "
+                                 f"{', '.join(map(str, READABLE_VERSIONS))}")
     return meta
 
 
@@ -347,6 +376,7 @@ def load_episode(path: os.PathLike | str) -> Episode:
     try:
         meta = _read_meta(path, npz)
         arrays = {k: npz[k] for k in ("color", "depth", "pick", "place", "rewards", "seed")}
+        goal = {k: npz[k] for k in GOAL_KEYS} if GOAL_KEYS <= set(npz.files) else {}
     except DatasetError:
         raise
     except Exception as err:  # CRC errors, truncated members, zlib errors ...
@@ -361,6 +391,7 @@ def load_episode(path: os.PathLike | str) -> Episode:
             bounds=np.asarray(meta["bounds"], dtype=np.float64), pixel_size=meta["pixel_size"],
             renderer=meta["renderer"], etn_version=meta["etn_version"],
             format_version=meta["format_version"], extra=extra,
+            goal_color=goal.get("goal_color"), goal_depth=goal.get("goal_depth"),
         )
         ep.validate()
     except (ValueError, TypeError) as err:

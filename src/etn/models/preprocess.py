@@ -54,6 +54,13 @@ def preprocess(color, depth, device=None) -> torch.Tensor:
     return out if device is None else out.to(device)
 
 
+def preprocess_stacked(color, depth, goal_color, goal_depth, device=None) -> torch.Tensor:
+    """o_t || o_g for the goal-conditioned networks: ``preprocess`` of the scene, then of the
+    goal image (same shapes and conventions), stacked on the channel axis: (B, 8, H, W)."""
+    out = torch.cat((preprocess(color, depth), preprocess(goal_color, goal_depth)), dim=1)
+    return out if device is None else out.to(device)
+
+
 def crop_around(obs: torch.Tensor, uv: torch.Tensor, radius: int) -> torch.Tensor:
     """Odd crops centred on pixels, zero outside the observation.
 
