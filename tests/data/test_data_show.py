@@ -49,3 +49,15 @@ def test_show_writes_a_png(tmp_path, steps):
         show_episode(folder, 3, tmp_path / "no.png")
     with pytest.raises(ValueError, match="outside the dataset folder"):
         show_episode(folder, 0, folder / "inside.png")
+
+
+def test_a_goal_episode_shows_its_goal_image_beside_the_observations(tmp_path):
+    from etn.viz.show import render_episode
+
+    ep = _episode(2)
+    plain = render_episode(ep)
+    ep.goal_color, ep.goal_depth = ep.color[0].copy(), ep.depth[0].copy()
+    goal = render_episode(ep)
+    titles = [t.get_text() for t in goal.texts]
+    assert "goal image" in titles and "goal image" not in [t.get_text() for t in plain.texts]
+    assert len(goal.axes) == len(plain.axes) + 2  # its colour and height panels

@@ -72,14 +72,16 @@ def world_ticks(ax, bounds, ps: float, show_y: bool) -> None:
 
 
 def render_episode(ep: Episode, index: int | None = None, max_obs: int | None = None, cells_per_row: int = 4):
-    """A matplotlib Figure of ``ep`` (Agg canvas; no display needed)."""
+    """A matplotlib Figure of ``ep`` (Agg canvas; no display needed). A goal-conditioned
+    episode's goal image comes first, beside the observations."""
     from matplotlib.figure import Figure
     from matplotlib.gridspec import GridSpec
 
     n_obs = ep.n_obs  # T + 1, or T for an imported episode without its final observation
     shown = list(range(n_obs)) if max_obs is None or max_obs >= n_obs else \
         list(range(max_obs - 1)) + [n_obs - 1]
-    n_cells = len(shown)
+    cells = ([None] if ep.has_goal else []) + shown  # None: the goal image
+    n_cells = len(cells)
     per_row = max(1, min(cells_per_row, n_cells))
     rows = math.ceil(n_cells / per_row)
     h, w = ep.depth.shape[1:3]
@@ -98,13 +100,14 @@ def render_episode(ep: Episode, index: int | None = None, max_obs: int | None = 
                   left=0.5 / fig_w, right=1 - 0.62 / fig_w, top=1 - top_in / fig_h, bottom=bottom_in / fig_h)
     vmax = max(0.02, float(np.percentile(ep.depth, 99.9)))
     depth_im = None
-    for k, t in enumerate(shown):
+    for k, t in enumerate(cells):
         r, c = divmod(k, per_row)
         col0 = 3 * c
         ax_c = fig.add_subplot(gs[r, col0])
         ax_d = fig.add_subplot(gs[r, col0 + 1])
-        ax_c.imshow(ep.color[t], interpolation="nearest")
-        depth_im = ax_d.imshow(ep.depth[t], cmap="gray", vmin=0.0, vmax=vmax, interpolation="nearest")
+        color, depth = (ep.goal_color, ep.goal_depth) if t is None else (ep.color[t], ep.depth[t])
+        ax_c.imshow(color, interpolation="nearest")
+        depth_im = ax_d.imshow(depth, cmap="gray", vmin=0.0, vmax=vmax, interpolation="nearest")
         for ax in (ax_c, ax_d):
             ax.set_xlim(-0.5, w - 0.5)
             ax.set_ylim(h - 0.5, -0.5)
@@ -115,7 +118,9 @@ def render_episode(ep: Episode, index: int | None = None, max_obs: int | None = 
         ax_d.set_yticks([])
         ax_c.set_title("colour", fontsize=7, pad=2, color="0.35")
         ax_d.set_title("height", fontsize=7, pad=2, color="0.35")
-        if t < ep.n_steps:
+        if t is None:
+            head, foot = "goal image", "the arrangement to reach"
+        elif t < ep.n_steps:
             for ax in (ax_c, ax_d):
                 draw_action(ax, ep.pick[t], ep.place[t], ep.bounds, ep.pixel_size)
             head = f"step {t + 1}/{ep.n_steps}   reward {ep.rewards[t]:+.2f}"
