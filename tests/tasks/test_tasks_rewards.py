@@ -150,12 +150,13 @@ def test_zone_metric(world):
     assert task.goal_score(world, task.goals[0]) == pytest.approx(0.5)
 
 
-# Not palletizing-boxes (its boxes spawn between actions), manipulating-rope (a bead
-# cannot be teleported alone), sweeping-piles (it pushes) nor the gripper variants (their
-# oracles plan grasps with the robot, which this scene-only world lacks):
-# tests/tasks/test_tasks_more.py, test_sweeping_piles.py and test_gripper_tasks.py run them.
-@pytest.mark.parametrize("name", [n for n in task_names() if not n.endswith("-gripper")
-                                  and n not in ("palletizing-boxes", "manipulating-rope", "sweeping-piles")])
+# Not palletizing-boxes (its boxes spawn between actions), manipulating-rope and
+# goal-cable-align (a bead cannot be teleported alone), sweeping-piles (it pushes) nor the
+# gripper variants (their oracles plan grasps with the robot, which this scene-only world
+# lacks): tests/tasks/test_tasks_more.py, test_sweeping_piles.py, test_gripper_tasks.py and
+# test_goal_tasks.py run them.
+@pytest.mark.parametrize("name", [n for n in task_names() if not n.endswith("-gripper") and n not in
+                                  ("palletizing-boxes", "manipulating-rope", "goal-cable-align", "sweeping-piles")])
 def test_oracle_with_ideal_motion_solves_every_scene(world, name):
     """The oracle's place pose lands the object on target (a perfect primitive)."""
     task = make_task(name)
