@@ -17,10 +17,11 @@ from etn.tasks.base import Task, footprint_radius
 
 ALL = task_names()
 #: Scenes that are at rest, apart and on the table as built. Not: towers-of-hanoi (the disks
-#: rest on each other), palletizing-boxes (the boxes wait out of sight) and manipulating-rope
-#: (the rope collapses from a column); tests/tasks/test_tasks_more.py checks those.
-STATIC = [n for n in ALL
-          if n.removesuffix("-gripper") not in ("towers-of-hanoi", "palletizing-boxes", "manipulating-rope")]
+#: rest on each other), palletizing-boxes (the boxes wait out of sight), manipulating-rope
+#: and goal-cable-align (the rope collapses from a column); tests/tasks/test_tasks_more.py and
+#: test_goal_tasks.py check those.
+STATIC = [n for n in ALL if n.removesuffix("-gripper") not in
+          ("towers-of-hanoi", "palletizing-boxes", "manipulating-rope", "goal-cable-align")]
 
 
 @pytest.fixture(scope="module")
