@@ -166,6 +166,16 @@ class TransporterPickRotated(nn.Module):
         return out
 
 
+def _crop_geometry(crop_size: int, feature_dim: int) -> tuple[int, int, float]:
+    """(radius r, context radius, logit scale) of a place net with ``crop_size`` (even) crops:
+    S = 2r + 1 pixels; the context (cut before rotating) reaches ceil(r sqrt 2) + 1; the
+    correlation of feature_dim x S x S products is scaled by 1 / sqrt(feature_dim S^2)."""
+    if crop_size < 2 or crop_size % 2:
+        raise ValueError("crop_size must be even (the crop has crop_size + 1 pixels per side)")
+    r = crop_size // 2
+    return r, math.ceil(r * math.sqrt(2.0)) + 1, 1.0 / math.sqrt(feature_dim * (2 * r + 1) ** 2)
+
+
 class TransporterPlace(nn.Module):
     """Transporter place ("transport") net: (B, 4, H, W), pick_uv (B, 2) -> logits (B, n_rotations, H, W).
 
@@ -206,17 +216,12 @@ class TransporterPlace(nn.Module):
         head_gain: float = 0.5,
     ):
         super().__init__()
-        if crop_size < 2 or crop_size % 2:
-            raise ValueError("crop_size must be even (the crop has crop_size + 1 pixels per side)")
+        self.radius, self.context_radius, self.scale = _crop_geometry(crop_size, feature_dim)
         self.n_rotations = n_rotations
         self.crop_size = crop_size
-        self.radius = crop_size // 2
-        self.context_radius = math.ceil(self.radius * math.sqrt(2.0)) + 1
         self.feature_dim = feature_dim
         self.key = HourglassResNet(in_channels, feature_dim, widths, head_gain=head_gain)  # phi
         self.query = HourglassResNet(in_channels, feature_dim, widths, head_gain=head_gain)  # psi
-        side = 2 * self.radius + 1
-        self.scale = 1.0 / math.sqrt(feature_dim * side * side)
 
     def crop(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
         """(B, C, H, W), pick_uv (B, 2) long (row, col) -> context crops (B, C, Sc, Sc),
@@ -274,16 +279,12 @@ class TransporterGoalSplitPlace(nn.Module):
         head_gain: float = 0.5,
     ):
         super().__init__()
-        if crop_size < 2 or crop_size % 2:
-            raise ValueError("crop_size must be even (the crop has crop_size + 1 pixels per side)")
-        self.n_rotations, self.crop_size, self.radius = n_rotations, crop_size, crop_size // 2
-        self.context_radius = math.ceil(self.radius * math.sqrt(2.0)) + 1
+        self.radius, self.context_radius, self.scale = _crop_geometry(crop_size, feature_dim)
+        self.n_rotations, self.crop_size = n_rotations, crop_size
         self.feature_dim, self.scene_channels = feature_dim, scene_channels
         self.key = HourglassResNet(scene_channels, feature_dim, widths, head_gain=head_gain)  # phi_key
         self.query = HourglassResNet(scene_channels, feature_dim, widths, head_gain=head_gain)  # phi_query
         self.goal = HourglassResNet(scene_channels, feature_dim, widths, head_gain=head_gain)  # phi_goal
-        side = 2 * self.radius + 1
-        self.scale = 1.0 / math.sqrt(feature_dim * side * side)
 
     def forward(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
         c = self.scene_channels
