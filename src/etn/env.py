@@ -114,7 +114,7 @@ class EtnEnv(gymnasium.Env):
         self._noise_rng = np.random.default_rng(0)
         #: Identifies the observation renderer (stored with demonstrations).
         self.renderer = RENDERER if camera == "orthographic" else (
-            f"{FUSED_RENDERER}" + (f"+depth-noise-{self.depth_noise:g}m" if self.depth_noise else ""))
+            FUSED_RENDERER + (f"+depth-noise-{self.depth_noise:g}m" if self.depth_noise else ""))
         self.world = World(hz=hz, effector=self.task.effector, solver_iterations=self.task.solver_iterations)
         self._sleeps = SLEEP_RESTING and self.task.effector == "suction"
         self._bounds = geometry.BOUNDS.astype(np.float32)

@@ -31,12 +31,6 @@ from etn.run import append_metrics, config_path, tensorboard_writer, truncate_me
 from etn.models.preprocess import preprocess, preprocess_stacked
 
 
-def _task_uses_gripper(task: str) -> bool:
-    from etn.tasks.registry import make_task
-
-    return make_task(task).effector == "gripper"
-
-
 def warn_if_validation_elsewhere(dataset: DemoDataset, config: TrainConfig) -> bool:
     """Warn (``etn.io.warn``) when periodic validation would score data from elsewhere in etn's simulator.
 
@@ -61,11 +55,8 @@ def _check_workspace(dataset: DemoDataset, coder, config: TrainConfig) -> None:
                          f"per cell; the agent acts on {np.asarray(coder.bounds).tolist()} at {coder.pixel_size} m")
 
 
-def _check_goal(dataset, agent, config) -> None:
+def _check_goal(dataset, agent, config, goal_task: bool) -> None:
     """A goal-conditioned agent needs goal images (a goal task's demos), and only it can use them."""
-    from etn.tasks.registry import make_task
-
-    goal_task = bool(make_task(config.task).goal_conditioned)
     if agent.goal_conditioned and not (goal_task and dataset.has_goal):
         raise ValueError(f"agent {config.agent!r} is goal-conditioned: it needs a goal-conditioned task "
                          f"(goal-*) and its demos, got {config.task} with {'' if dataset.has_goal else 'no '}goal images")
@@ -85,7 +76,10 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     out = Path(config.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"run folder {out} exists and is not a folder")
-    config.gripper = _task_uses_gripper(config.task)
+    from etn.tasks.registry import make_task
+
+    task = make_task(config.task)
+    config.gripper = task.effector == "gripper"
     device = resolve_device(config.device)
     dataset = DemoDataset(config.data, config.demos, augment=config.augment)
     if dataset.metadata.get("task") not in (None, config.task):
@@ -103,7 +97,7 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     rng = np.random.default_rng(config.seed)
     agent, coder = build_agent(config)
     _check_workspace(dataset, coder, config)
-    _check_goal(dataset, agent, config)
+    _check_goal(dataset, agent, config, bool(task.goal_conditioned))
     agent.to(device)
     optimizer = torch.optim.Adam(agent.parameters(), lr=config.lr)
 
