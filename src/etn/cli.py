@@ -118,6 +118,7 @@ def show(
 
 @app.command()
 def train(
+    ctx: typer.Context,
     task: str = typer.Argument(..., help="task name, see `etn tasks`"),
     data: Path = typer.Option(..., help="folder of training demonstrations (`etn demos`)"),
     out: Path = typer.Option(..., help="run folder (re-running the same command resumes)"),
@@ -131,16 +132,27 @@ def train(
     eval_every: int = typer.Option(0, min=0,
                                    help="evaluate on validation seeds (odd, from 10001) every K steps (0: never)"),
     eval_episodes: int = typer.Option(10, min=1, help="validation episodes per periodic evaluation"),
+    eval_workers: int = typer.Option(1, min=1, help="processes per periodic evaluation (same rewards as 1; "
+                                                    "worth it on spare cores, not beside other runs)"),
     save_every: int = typer.Option(0, min=0, help="checkpoint every K steps (0: automatic)"),
     seed: int = typer.Option(0, help="seed for sampling, augmentation and initialisation"),
     augment: bool = typer.Option(True, help="random SE(2) augmentation"),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
     threads: Optional[int] = typer.Option(None, min=1, help="torch intra-op threads (default: torch's, one per core)"),
+    ddp: int = typer.Option(0, min=0, help="data-parallel training in N processes on this machine (torchrun; gloo "
+                                           "on CPU, NCCL on CUDA, one GPU each); --batch-size is split among them"),
 ) -> None:
     """Train an agent on demonstrations; checkpoints, TensorBoard and metrics.jsonl go to --out."""
     from etn.config import TrainConfig
     from etn.train import train as run_training
 
+    if ddp:
+        from etn import distributed
+
+        if distributed.enabled():
+            _fail("--ddp starts the processes itself: leave it out under torchrun (etn.train_ddp)")
+        distributed.launch(_command_args(ctx, leave_out=("ddp",)), ddp)
+        return
     if threads is not None:
         import torch
 
@@ -149,7 +161,7 @@ def train(
         config = TrainConfig(
             task=task, data=str(data), out=str(out), agent=agent, size=size, demos=demos, steps=steps,
             batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, augment=augment, seed=seed, device=device,
-            eval_every=eval_every, eval_episodes=eval_episodes, save_every=save_every,
+            eval_every=eval_every, eval_episodes=eval_episodes, save_every=save_every, eval_workers=eval_workers,
         )
         result = run_training(config)
     except ValueError as err:
@@ -164,8 +176,10 @@ def evaluate(
     checkpoint: str = typer.Option("last", help="last, best, a step number, or all"),
     video: Optional[Path] = typer.Option(None, help="write the rollouts as a .gif"),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
+    workers: int = typer.Option(1, min=1, help="processes playing the episodes (each its own simulator and "
+                                               "policy copy, one torch thread); same rewards as 1"),
 ) -> None:
-    """Roll the policy out on unseen test seeds; report mean reward and the share solved."""
+    """Roll the policy out on unseen test seeds; report mean reward, the share solved and the wall time."""
     from etn.checkpoint import CheckpointError, list_checkpoints
     from etn.evaluate import evaluate_agent, write_video
     from etn.policy import load_agent
@@ -179,14 +193,16 @@ def evaluate(
             agent, coder, config, step = load_agent(run, w, device)
             frames = [] if video else None
             result = evaluate_agent(agent, coder, config.task, episodes, next(agent.parameters()).device.type,
-                                    progress=True, frames=frames)
-            typer.echo(f"step={step} mean_reward={result['mean_reward']:.4f} solved={result['solved']:.3f}")
+                                    progress=True, frames=frames, workers=workers, config=config)
+            typer.echo(f"step={step} mean_reward={result['mean_reward']:.4f} solved={result['solved']:.3f} "
+                       f"seconds={result['seconds']:.1f}")
             if video:
                 write_video(frames, video)
     except (ValueError, CheckpointError) as err:
         _fail(str(err))
     _emit(command="evaluate", task=config.task, agent=config.agent, step=step, episodes=result["episodes"],
-          mean_reward=result["mean_reward"], solved=result["solved"])
+          mean_reward=result["mean_reward"], solved=result["solved"], workers=result["workers"],
+          seconds=round(result["seconds"], 2))
 
 
 @app.command()
@@ -347,6 +363,27 @@ def bench_converge(
     summary = converge.summarize(points)
     _emit(command="bench-converge", points=len(points),
           **{f"{t}/{a}/{n}@{s}": round(100 * v[0], 1) for (t, n, a), by in summary.items() for s, v in by.items()})
+
+
+def _command_args(ctx: typer.Context, leave_out: tuple[str, ...] = ()) -> list[str]:
+    """The arguments that give this command the values it was called with (``leave_out``: none of those)."""
+    args = []
+    for param in ctx.command.params:
+        if param.name in leave_out or param.name not in ctx.params or not getattr(param, "opts", None):
+            continue
+        value = ctx.params[param.name]
+        if param.param_type_name == "argument":
+            args.append(str(value))
+        elif value is None:
+            continue
+        elif getattr(param, "is_flag", False):
+            if value:
+                args.append(param.opts[0])
+            elif param.secondary_opts:
+                args.append(param.secondary_opts[0])
+        else:
+            args += [param.opts[0], str(value)]
+    return args
 
 
 def _ints(text: str, name: str) -> list[int]:

@@ -47,17 +47,23 @@ class TrainConfig:
     #: test seeds 1, 3, 5, ... that `etn evaluate` reports on
     eval_seed_start: int = 10001
     save_every: int = 0
+    #: processes for each periodic evaluation (``etn.evaluate``: same rewards as 1, each worker
+    #: with its own simulator and one torch thread); an execution setting, not part of the run
+    eval_workers: int = 1
     gripper: bool = False
     version: int = field(default=1)
 
     #: fields that may differ when a run is resumed (they do not change the model or data)
     #: fields of older run configs that are ignored when loading (the networks own them now)
     LEGACY_FIELDS = ("n_rotations", "n_pick_angles")
-    RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "eval_seed_start", "save_every", "device", "out")
+    RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "eval_seed_start", "save_every", "eval_workers",
+                         "device", "out")
 
     def __post_init__(self) -> None:
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
+        if int(self.eval_workers) < 1:
+            raise ValueError(f"eval_workers must be >= 1, got {self.eval_workers}")
 
     def lr_at(self, step: int) -> float:
         """Adam's learning rate for SGD step ``step`` (1-based) of this run."""

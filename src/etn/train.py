@@ -22,6 +22,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from etn import distributed
 from etn.agents.registry import build_agent
 from etn.checkpoint import checkpoint_name, latest_valid_checkpoint, load_checkpoint, save_checkpoint
 from etn.config import TrainConfig, resolve_device
@@ -72,6 +73,10 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     anything is written, so a refused command leaves the folder as it was. While it runs,
     the run folder is locked: a second writer gets a ``FolderLocked`` error naming this
     process. Resuming skips (and reports) newest checkpoints that fail verification.
+
+    Started by ``etn.train_ddp`` (torchrun), every process of the group runs this: the
+    agent is data-parallel, each step's ``batch_size`` samples are split among the
+    processes and rank 0 alone writes (``etn.distributed``).
     """
     out = Path(config.out)
     if out.exists() and not out.is_dir():
@@ -80,11 +85,15 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
 
     task = make_task(config.task)
     config.gripper = task.effector == "gripper"
-    device = resolve_device(config.device)
+    ranks, device = distributed.start(resolve_device(config.device))
+    if config.batch_size % ranks.world:
+        raise ValueError(f"--batch-size {config.batch_size} does not split into {ranks.world} processes: "
+                         f"it is the batch of one SGD step over all of them, use a multiple of {ranks.world}")
     dataset = DemoDataset(config.data, config.demos, augment=config.augment)
     if dataset.metadata.get("task") not in (None, config.task):
         raise ValueError(f"{config.data} holds {dataset.metadata.get('task')} demos, not {config.task}")
-    warn_if_validation_elsewhere(dataset, config)
+    if ranks.main:
+        warn_if_validation_elsewhere(dataset, config)
     config_file = config_path(out)
     if config_file.exists():
         saved = TrainConfig.load(config_file)
@@ -101,41 +110,56 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     agent.to(device)
     optimizer = torch.optim.Adam(agent.parameters(), lr=config.lr)
 
-    out.mkdir(parents=True, exist_ok=True)
-    with folder_lock(out, "`etn train`"):
-        for stale in clean_temp_files(out):
-            warn(f"removed {stale.name}, left by a killed writer")
-        config.save(config_file)
-        return _run(config, out, agent, coder, optimizer, dataset, rng, device, progress)
+    if not ranks.main:  # rank 0 holds the lock and writes; the others follow its checkpoint
+        result = _run(config, out, agent, coder, optimizer, dataset, rng, device, False, ranks)
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        with folder_lock(out, "`etn train`"):
+            for stale in clean_temp_files(out):
+                warn(f"removed {stale.name}, left by a killed writer")
+            config.save(config_file)
+            result = _run(config, out, agent, coder, optimizer, dataset, rng, device, progress, ranks)
+    distributed.finish()
+    return result
 
 
-def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress) -> dict:
-    start = 0
-    latest = latest_valid_checkpoint(out)
-    if latest is not None:
-        _, path, skipped = latest
-        for bad, reason in skipped:
-            warn(f"skipped checkpoint {bad.name}: {reason}")
-        meta = load_checkpoint(path, agent, optimizer, rng)
-        start = meta["step"]
+def _resume(out, agent, optimizer, rng, ranks) -> int:
+    """Load the newest valid checkpoint of ``out`` (rank 0's pick on every rank); its step, or 0."""
+    path = None
+    if ranks.main:
+        latest = latest_valid_checkpoint(out)
+        if latest is not None:
+            _, path, skipped = latest
+            for bad, reason in skipped:
+                warn(f"skipped checkpoint {bad.name}: {reason}")
+            if skipped:
+                warn(f"resuming from {path.name} (step {latest[0]})")
+    path = distributed.broadcast(None if path is None else str(path), ranks)
+    if path is None:
+        return 0
+    return load_checkpoint(path, agent, optimizer, rng)["step"]
+
+
+def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress, ranks) -> dict:
+    start = _resume(out, agent, optimizer, rng, ranks)
+    if ranks.main and start:
         truncate_metrics(out, start)
-        if skipped:
-            warn(f"resuming from {path.name} (step {start})")
+    loss_of = distributed.wrap(agent, ranks, device)  # after the resume: DDP starts from rank 0's parameters
 
     save_every = config.save_every or (config.eval_every or max(1, min(1000, config.steps // 5)))
-    writer = tensorboard_writer(out)
+    writer = tensorboard_writer(out) if ranks.main else None
     bar = tqdm(total=config.steps, initial=start, disable=not progress, desc="train", unit="step", dynamic_ncols=True)
     agent.train()
     last_loss = float("nan")
     t0 = time.perf_counter()
     for step in range(start + 1, config.steps + 1):
-        batch = dataset.batch(config.batch_size, rng)
+        batch = dataset.batch(config.batch_size, rng, part=(ranks.rank, ranks.world))
         if agent.goal_conditioned:
             obs = preprocess_stacked(batch["color"], batch["depth"], batch["goal_color"], batch["goal_depth"], device)
         else:
             obs = preprocess(batch["color"], batch["depth"]).to(device)
         labels = coder.labels(batch, device)
-        loss, metrics = agent.loss(obs, labels)
+        loss, metrics = loss_of(obs, labels)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         for group in optimizer.param_groups:
@@ -145,12 +169,16 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress) -
         bar.update(1)
         bar.set_postfix(loss=f"{last_loss:.3f}")
         if step % 10 == 0 or step == config.steps or step == start + 1:
-            record = {"step": step, **{k: float(v) for k, v in metrics.items()}}
-            append_metrics(out, record)
+            record = {"step": step, **distributed.mean(metrics, ranks)}  # the whole batch's losses
+            last_loss = record["loss"]
+            if ranks.main:
+                append_metrics(out, record)
             if writer:
                 for k, v in record.items():
                     if k != "step":
                         writer.add_scalar(k, v, step)
+        if not ranks.main:
+            continue
         if step % save_every == 0 or step == config.steps:
             save_checkpoint(out / checkpoint_name(step), agent, optimizer, step, config.to_dict(), rng)
         if config.eval_every and (step % config.eval_every == 0 or step == config.steps):
@@ -158,7 +186,7 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress) -
 
             agent.eval()
             result = evaluate_agent(agent, coder, config.task, config.eval_episodes, device, progress=False,
-                                    seed_start=config.eval_seed_start)
+                                    seed_start=config.eval_seed_start, workers=config.eval_workers, config=config)
             agent.train()
             record = {"step": step, "eval/mean_reward": result["mean_reward"], "eval/solved": result["solved"]}
             append_metrics(out, record)
@@ -176,5 +204,7 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress) -
         "loss": last_loss,
         "seconds": elapsed,
         "steps_per_s": done_steps / elapsed if elapsed > 0 and done_steps else 0.0,
+        "samples_per_s": done_steps * config.batch_size / elapsed if elapsed > 0 and done_steps else 0.0,
+        "processes": ranks.world,
         "out": str(out),
     }

@@ -117,8 +117,28 @@ class DemoDataset:
             "place_theta": torch.tensor(place_theta, dtype=torch.float32),
         }
 
-    def batch(self, batch_size: int, rng: np.random.Generator) -> dict:
-        """A batch of ``batch_size`` samples drawn uniformly with replacement."""
+    def batch(self, batch_size: int, rng: np.random.Generator, part: tuple[int, int] = (0, 1)) -> dict:
+        """Part ``part = (r, n)`` of a batch of ``batch_size`` samples drawn uniformly with replacement.
+
+        ``rng`` draws every sample's index and the seed of its own augmentation generator,
+        for the whole batch, whatever the part: the r-th of n equal parts (what data-parallel
+        rank r of n trains on) is exactly samples ``r*b .. r*b+b-1`` (``b = batch_size / n``)
+        of the whole batch (``part=(0, 1)``, the default), and ``rng`` ends in the same state
+        in every part. So the batches of a run do not depend on how many processes share
+        them, and each process augments only its own samples.
+
+        Raises:
+            ValueError: ``batch_size`` is not a multiple of n, or r is not in [0, n).
+        """
+        rank, parts = int(part[0]), int(part[1])
+        if parts < 1 or not 0 <= rank < parts:
+            raise ValueError(f"batch part must be (rank, parts) with 0 <= rank < parts, got {part}")
+        if batch_size % parts:
+            raise ValueError(f"a batch of {batch_size} samples does not split into {parts} equal parts "
+                             f"(one per process): use a batch size that is a multiple of {parts}")
         indices = rng.integers(0, len(self), size=batch_size)
-        samples = [self.sample(int(i), rng) for i in indices]
+        seeds = rng.integers(0, np.iinfo(np.int64).max, size=batch_size)
+        b = batch_size // parts
+        samples = [self.sample(int(indices[j]), np.random.default_rng(int(seeds[j])))
+                   for j in range(rank * b, (rank + 1) * b)]
         return {key: torch.stack([s[key] for s in samples]) for key in samples[0]}
