@@ -143,9 +143,6 @@ def train(
                                            "on CPU, NCCL on CUDA, one GPU each); --batch-size is split among them"),
 ) -> None:
     """Train an agent on demonstrations; checkpoints, TensorBoard and metrics.jsonl go to --out."""
-    from etn.config import TrainConfig
-    from etn.train import train as run_training
-
     if ddp:
         from etn import distributed
 
@@ -153,6 +150,9 @@ def train(
             _fail("--ddp starts the processes itself: leave it out under torchrun (etn.train_ddp)")
         distributed.launch(_command_args(ctx, leave_out=("ddp",)), ddp)
         return
+    from etn.config import TrainConfig
+    from etn.train import train as run_training
+
     if threads is not None:
         import torch
 
@@ -313,18 +313,37 @@ def bench_learn(
     seed: int = typer.Option(0),
     device: str = typer.Option("auto"),
     workers: int = typer.Option(1, min=1, help="processes for demo generation"),
+    eval_workers: int = typer.Option(1, min=1, help="processes per validation and test evaluation (same rewards "
+                                                    "as 1); 1 by default as cells usually run side by side, "
+                                                    "one per core"),
+    ray: Optional[str] = typer.Option(None, "--ray", metavar="ADDRESS",
+                                      help="run every cell as a Ray task: 'local' starts Ray on this machine, "
+                                           "else a cluster address (auto, HOST:6379, ray://HOST:10001; --root "
+                                           "on a file system all nodes see); needs pip install -e '.[ray]'"),
 ) -> None:
     """Train and evaluate agents side by side on the same data and budget (Table 1 layout)."""
-    from etn.bench.learn import run
+    from etn.bench import learn
 
+    failures = []
     try:
-        cells = run(tasks.split(","), [int(d) for d in demos.split(",")], agents.split(","), steps, eval_every,
-                    eval_episodes, test_episodes=test_episodes, root=root, batch_size=batch_size, size=size, seed=seed, device=device,
-                    workers=workers, lr=lr, lr_schedule=lr_schedule)
+        grid = dict(tasks=tasks.split(","), demos=_ints(demos, "demos"), agents=agents.split(","), steps=steps,
+                    eval_every=eval_every, eval_episodes=eval_episodes, root=root, batch_size=batch_size, size=size,
+                    seed=seed, device=device, lr=lr, lr_schedule=lr_schedule, eval_workers=eval_workers)
+        if ray is None:
+            cells = learn.run(**grid, test_episodes=test_episodes, workers=workers)
+        else:
+            from etn.bench import ray_grid
+
+            cells, failures = ray_grid.run(learn.grid(**grid), test_episodes, root, address=ray, workers=workers,
+                                           echo=typer.echo)
     except ValueError as err:
         _fail(str(err))
-    _emit(command="bench-learn", cells=len(cells),
+    for failure in failures:
+        typer.secho(f"failed: {failure.line()}", err=True, fg="red")
+    _emit(command="bench-learn", cells=len(cells), **({"failed": len(failures)} if ray is not None else {}),
           **{f"{c.task}/{c.agent}/{c.demos}": round(100 * c.test_reward, 1) for c in cells})
+    if failures:
+        raise typer.Exit(code=1)
 
 
 @bench_app.command("converge")

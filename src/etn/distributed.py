@@ -61,9 +61,13 @@ def enable() -> None:
 
 def enabled() -> bool:
     """True when training runs (or is to run) in a process group."""
+    if _enabled:
+        return True
+    if "torch" not in sys.modules:  # no process group without torch (and no need to import it)
+        return False
     import torch.distributed as dist
 
-    return _enabled or (dist.is_available() and dist.is_initialized())
+    return dist.is_available() and dist.is_initialized()
 
 
 def backend(device: str) -> str:

@@ -50,13 +50,96 @@ def _cached_cell(out: Path, test_episodes: int) -> LearnCell | None:
     return LearnCell(**{f.name: stored[f.name] for f in fields(LearnCell)})
 
 
-def ensure_demos(task: str, n: int, root: Path, workers: int = 1) -> Path:
-    """A folder with at least ``n`` training demonstrations of ``task`` (generated if needed)."""
+def demo_folder(root: str | Path, task: str) -> Path:
+    """The grid's training demonstrations of ``task`` under benchmark folder ``root``."""
+    return Path(root) / "data" / f"{task}-train"
+
+
+def ensure_demos(task: str, n: int, root: Path, workers: int = 1, progress: bool = True) -> Path:
+    """A folder with at least ``n`` training demonstrations of ``task`` (generated if needed).
+
+    ``root`` is the folder of the demonstration folders (``demo_folder``'s ``root / "data"``).
+    """
     from etn.demos import generate
 
     out = root / f"{task}-train"
-    generate(task, "train", n, out, workers=workers, progress=True)
+    generate(task, "train", n, out, workers=workers, progress=progress)
     return out
+
+
+def grid(
+    tasks: list[str],
+    demos: list[int],
+    agents: list[str],
+    steps: int,
+    eval_every: int,
+    eval_episodes: int,
+    root: str | Path = "bench-learn",
+    batch_size: int = 1,
+    size: str = "lite",
+    seed: int = 0,
+    device: str = "auto",
+    lr: float = DEFAULT_LR,
+    lr_schedule: str = "constant",
+    eval_workers: int = 1,
+) -> list[TrainConfig]:
+    """The cells of the benchmark, one ``TrainConfig`` each, task by task (the table's order).
+
+    A cell's run folder is ``root/runs/<task>-<agent>-<n>demos-<steps>steps-s<seed>[settings]``;
+    cells of one task share ``demo_folder(root, task)``. Unknown tasks or agents are a
+    ``ValueError`` naming the valid ones, before anything runs.
+    """
+    from etn.agents.registry import spec
+    from etn.tasks.registry import task_class
+
+    for task in tasks:
+        task_class(task)
+    for agent in agents:
+        spec(agent)
+    root = Path(root)
+    # runs with other settings than the defaults get their own folders
+    settings = ("" if lr == DEFAULT_LR else f"-lr{lr:g}") + ("" if lr_schedule == "constant" else f"-{lr_schedule}")
+    return [
+        TrainConfig(
+            task=task, data=str(demo_folder(root, task)), agent=agent, size=size, demos=n, steps=steps,
+            out=str(root / "runs" / f"{task}-{agent}-{n}demos-{steps}steps-s{seed}{settings}"),
+            batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, seed=seed, device=device,
+            eval_every=eval_every, eval_episodes=eval_episodes, eval_workers=eval_workers,
+        )
+        for task in tasks for n in demos for agent in agents
+    ]
+
+
+def finished_cell(config: TrainConfig, test_episodes: int) -> LearnCell | None:
+    """The stored result of ``config``'s cell, if it finished with ``test_episodes`` test episodes."""
+    return _cached_cell(Path(config.out), test_episodes)
+
+
+def run_cell(config: TrainConfig, test_episodes: int, progress: bool = True) -> LearnCell:
+    """One cell: train (resuming its run folder), take the best validation checkpoint, test it.
+
+    The demonstrations must exist (``ensure_demos``). The result is written atomically to
+    the run folder (``CELL_FILE``), so a finished cell is never run again (``finished_cell``).
+    The test evaluation uses ``config.eval_workers`` processes.
+    """
+    from etn.evaluate import evaluate_agent
+    from etn.policy import load_agent
+    from etn.run import best_step, eval_curve
+    from etn.train import train
+
+    out = Path(config.out)
+    t0 = time.perf_counter()
+    train(config, progress=progress)
+    seconds = time.perf_counter() - t0
+    step = best_step(out)
+    val = dict(eval_curve(out))[step]
+    net, coder, saved, step = load_agent(out, str(step), config.device)
+    test = evaluate_agent(net, coder, config.task, test_episodes, next(net.parameters()).device.type,
+                          progress=progress, workers=config.eval_workers, config=saved)
+    cell = LearnCell(config.task, config.agent, config.demos, config.steps, test["mean_reward"], test["solved"],
+                     step, val, seconds)
+    atomic_write_text(out / CELL_FILE, json.dumps({**asdict(cell), "test_episodes": test_episodes}))
+    return cell
 
 
 def run(
@@ -75,39 +158,22 @@ def run(
     workers: int = 1,
     lr: float = DEFAULT_LR,
     lr_schedule: str = "constant",
+    eval_workers: int = 1,
 ) -> list[LearnCell]:
-    from etn.evaluate import evaluate_agent
-    from etn.policy import load_agent
-    from etn.run import best_step, eval_curve
-    from etn.train import train
+    """Every cell of the grid in this process, one after another (``etn.bench.ray_grid``: on Ray).
 
-    root = Path(root)
-    # runs with other settings than the defaults get their own folders
-    settings = ("" if lr == DEFAULT_LR else f"-lr{lr:g}") + ("" if lr_schedule == "constant" else f"-{lr_schedule}")
+    ``workers``: processes for the demonstrations; ``eval_workers``: for each evaluation.
+    """
+    configs = grid(tasks, demos, agents, steps, eval_every, eval_episodes, root, batch_size, size, seed, device,
+                   lr, lr_schedule, eval_workers)
     cells: list[LearnCell] = []
     for task in tasks:
-        data = ensure_demos(task, max(demos), root / "data", workers=workers)
-        for n in demos:
-            for agent in agents:
-                out = root / "runs" / f"{task}-{agent}-{n}demos-{steps}steps-s{seed}{settings}"
-                config = TrainConfig(
-                    task=task, data=str(data), out=str(out), agent=agent, size=size, demos=n, steps=steps,
-                    batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, seed=seed, device=device,
-                    eval_every=eval_every, eval_episodes=eval_episodes,
-                )
-                cell = _cached_cell(out, test_episodes)
-                if cell is None:
-                    t0 = time.perf_counter()
-                    train(config)
-                    seconds = time.perf_counter() - t0
-                    step = best_step(out)
-                    val = dict(eval_curve(out))[step]
-                    net, coder, _, step = load_agent(out, str(step), device)
-                    test = evaluate_agent(net, coder, task, test_episodes, next(net.parameters()).device.type)
-                    cell = LearnCell(task, agent, n, steps, test["mean_reward"], test["solved"], step, val, seconds)
-                    atomic_write_text(out / CELL_FILE, json.dumps({**asdict(cell), "test_episodes": test_episodes}))
-                cells.append(cell)
-                print_table(cells)
+        mine = [c for c in configs if c.task == task]
+        ensure_demos(task, max(c.demos for c in mine), Path(root) / "data", workers=workers)
+        for config in mine:
+            cell = finished_cell(config, test_episodes) or run_cell(config, test_episodes)
+            cells.append(cell)
+            print_table(cells)
     return cells
 
 
