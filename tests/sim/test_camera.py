@@ -36,9 +36,11 @@ def test_box_appears_at_its_cells_with_exact_height(world, x, y, hx, hy):
     assert obs["segmentation"].shape == (320, 160) and obs["segmentation"].dtype == np.int32
     pos, _ = world.pose(b)
     cx, cy = _cell_centres()
-    expected = (np.abs(cx - pos[0]) < hx) & (np.abs(cy - pos[1]) < hy)
+    # each cell keeps the highest of its 2 x 2 samples, at its centre +- a quarter cell
+    reach = geometry.PIXEL_SIZE / 4
+    expected = (np.abs(cx - pos[0]) < hx + reach) & (np.abs(cy - pos[1]) < hy + reach)
     mask = obs["segmentation"] == b
-    assert (mask != expected).sum() == 0  # exactly the cells whose centre the box covers
+    assert (mask != expected).sum() == 0  # exactly the cells one of whose samples the box covers
     assert mask[geometry.world_to_pixel((x, y))]
     np.testing.assert_allclose(obs["depth"][mask], 0.04, atol=1e-3)
     assert np.all(obs["depth"][~mask] == 0.0)  # the table reads 0
@@ -70,3 +72,20 @@ def test_robot_is_not_seen_and_render_is_fast():
         assert (time.perf_counter() - start) / 10 < 0.05
     finally:
         w.close()
+
+
+def test_thin_walls_show_in_every_cell_they_cross(world):
+    """A 2 mm wall (block-insertion's fixture) on a cell boundary lies between two cell
+    centres: sampled at the centres it vanishes; the default 2 x 2 samples see it in every row."""
+    from etn.sim.camera import HeightmapCamera
+
+    world.reset()
+    x = geometry.BOUNDS[0, 0] + 50 * geometry.PIXEL_SIZE  # the boundary between columns 49 and 50
+    box(world, (0.001, 0.1, 0.02), (x, 0.0, 0.02), fixed=True)
+    rows = slice(*sorted(geometry.world_to_pixel((x, y))[0] for y in (-0.09, 0.09)))
+    centres = HeightmapCamera(supersample=1).render(world)["depth"][rows]
+    samples = HeightmapCamera().render(world)["depth"][rows]
+    assert (centres > 0).sum() == 0
+    assert ((samples > 0.039).sum(axis=1) >= 1).all() and (samples[:, 49:51] > 0.039).all()
+    with pytest.raises(ValueError, match="supersample"):
+        HeightmapCamera(supersample=0)

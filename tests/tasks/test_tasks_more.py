@@ -16,7 +16,7 @@ from etn.sim import kit_shapes, shapes
 from etn.sim.objects import Box, Cylinder
 from etn.tasks import make_task
 from etn.tasks.base import planar_pose
-from etn.tasks.packing_boxes import MARGIN, MIN_SIDE, kd_partition
+from etn.tasks.packing_boxes import INSET, MARGIN, MIN_SIDE, kd_partition
 from etn.tasks.palletizing_boxes import BOX_SIZE, PALLET_POSE, ZONE_SIZE
 from etn.tasks.towers_of_hanoi import hanoi_moves
 
@@ -115,7 +115,8 @@ def test_kit_shapes_symmetries_sizes_and_centres():
         assert all(isinstance(p, (Box, Cylinder)) and p.offset[2] == 0 for p in parts)
         if symmetry == 0:  # round: any turn maps it onto itself
             assert min(_overlap(parts, a) for a in np.linspace(0.1, 3.0, 7)) > 0.93, name
-        else:  # turning by the symmetry maps it onto itself, a smaller turn does not
+        elif name != "triangle":  # (Ravens declares its isosceles triangle 2 pi / 3 symmetric: test_ravens_kits.py)
+            # turning by the symmetry maps it onto itself, a smaller turn does not
             assert _overlap(parts, symmetry) > 0.97, name
             assert _overlap(parts, symmetry / 2) < 0.93, name
 
@@ -165,12 +166,13 @@ def test_kd_partition_tiles_the_container():
     rng = np.random.default_rng(0)
     for _ in range(200):
         size = rng.uniform(0.05, 0.3, 2)
-        inner = size / 2 - MARGIN / 2
+        inner = size / 2 - INSET
         cells = kd_partition(rng, -inner, inner)
-        for lo, hi in cells:  # inside the floor; each side uncut or at least MIN_SIDE
+        for lo, hi in cells:  # inside the floor; each side uncut or at least MIN_SIDE - MARGIN / 2 (Ravens)
             assert (lo >= -inner - 1e-12).all() and (hi <= inner + 1e-12).all()
             for side, full in zip(hi - lo, 2 * inner):
-                assert side >= MIN_SIDE - 1e-12 or side == pytest.approx(full)
+                assert side >= MIN_SIDE - MARGIN / 2 - 1e-12 or side == pytest.approx(full)
+            assert (hi - lo <= 2 * MIN_SIDE + 1e-12).all()  # longer sides are cut
         for a in range(len(cells)):  # apart by at least the margin along some axis
             for b in range(a + 1, len(cells)):
                 (la, ha), (lb, hb) = cells[a], cells[b]
@@ -220,7 +222,7 @@ def test_pallet_slots_and_spawning(world):
     assert np.allclose(goal.zone_pose, PALLET_POSE) and goal.zone_size == ZONE_SIZE
     assert BOX_SIZE == pytest.approx((0.09, 0.0567, 0.0567), abs=1e-3)
     yaws = [s[3] for s in task.slots]
-    assert yaws == [0.0] * 6 + [math.pi / 2] * 6 + [0.0] * 6  # layers transposed
+    assert yaws == [math.pi / 2] * 6 + [0.0] * 6 + [math.pi / 2] * 6  # layers transposed, Ravens' first
     spawned = [b for b in task.boxes if task._in_spawn_area(world, b)]
     assert len(spawned) == 1 and len(task.waiting) == 17
     pos = world.pose(spawned[0])[0]

@@ -20,6 +20,12 @@ Two TinyRenderer facts (measured, see tests/sim/test_camera.py) shape the matrix
   matrix is the perspective z row for the near/far we want, while the x, y and
   w rows are orthographic; ``d = n / (1 - zbuf (f-n)/f)`` is then exact.
 
+Each cell reports the highest of ``supersample`` x ``supersample`` samples (default 2 x 2,
+1.6 mm apart), with the colour and body of that sample, as Ravens' heightmap keeps the
+highest of the camera points falling in a cell: thin parts (a fixture's 2 mm walls, a
+1 mm zone outline) then show in every cell they cross, not only where a cell centre
+lands on them.
+
 Speed: the table has no visual shape (pixels where nothing is drawn are painted
 the table colour in numpy), and the bodies in ``world.camera_hidden_ids`` (the
 robot and effector) are made transparent for the call, since TinyRenderer skips
@@ -42,7 +48,7 @@ from etn.sim.world import TABLE_RGBA
 TABLE_RGB = np.round(np.asarray(TABLE_RGBA[:3]) * 255).astype(np.uint8)
 
 #: Identifies how observations are drawn (recorded with demonstrations).
-RENDERER = "etn.sim.camera/orthographic-tinyrenderer-v1"
+RENDERER = "etn.sim.camera/orthographic-tinyrenderer-v2-max2x2"
 #: Height of the camera above the table (m). Any value above the bounds works
 #: for an orthographic camera; it only moves the clipping planes.
 EYE_HEIGHT = 1.0
@@ -72,12 +78,17 @@ class HeightmapCamera:
 
     ``render(world)`` returns ``{"color": uint8 (H, W, 3), "depth": float32 (H, W)
     heights above the table in m, "segmentation": int32 (H, W) body ids, -1 for the
-    ground or nothing}`` with (H, W) = ``geometry.heightmap_shape(bounds, pixel_size)``.
+    ground or nothing}`` with (H, W) = ``geometry.heightmap_shape(bounds, pixel_size)``;
+    each cell is the highest of ``supersample`` x ``supersample`` samples spread evenly
+    over it (1: the cell centre only).
     """
 
-    def __init__(self, bounds=geometry.BOUNDS, pixel_size: float = geometry.PIXEL_SIZE):
+    def __init__(self, bounds=geometry.BOUNDS, pixel_size: float = geometry.PIXEL_SIZE, supersample: int = 2):
+        if int(supersample) != supersample or supersample < 1:
+            raise ValueError(f"supersample must be a positive integer, got {supersample!r}")
         self.bounds = np.asarray(bounds, dtype=np.float64)
         self.pixel_size = float(pixel_size)
+        self.supersample = int(supersample)
         self.height, self.width = geometry.heightmap_shape(self.bounds, self.pixel_size)
         (x0, x1), (y0, y1), (z0, z1) = self.bounds
         cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
@@ -90,18 +101,19 @@ class HeightmapCamera:
         # plane sits a little below the table so the table itself is drawn.
         self.near = self.eye_z - z1
         self.far = self.eye_z - z0 + 0.05
-        # Half-pixel shift: TinyRenderer samples pixel i at the window edge + i pixels.
-        hw, hh, half = 0.5 * (x1 - x0), 0.5 * (y1 - y0), 0.5 * self.pixel_size
+        # Half-sample shift: TinyRenderer samples pixel i at the window edge + i pixels.
+        hw, hh, half = 0.5 * (x1 - x0), 0.5 * (y1 - y0), 0.5 * self.pixel_size / self.supersample
         self.proj = ortho_matrix(-hw + half, hw + half, -hh + half, hh + half, self.near, self.far)
 
     def render(self, world) -> dict[str, np.ndarray]:
         """Render the heightmap of ``world`` (see class docstring for shapes)."""
         p = world.p
+        k = self.supersample
+        shape = (self.height * k, self.width * k)
         with _hidden(p, world.camera_hidden_ids):
             _, _, rgba, zbuf, seg = p.getCameraImage(
-                self.width, self.height, viewMatrix=self.view, projectionMatrix=self.proj,
+                shape[1], shape[0], viewMatrix=self.view, projectionMatrix=self.proj,
                 renderer=p.ER_TINY_RENDERER, **LIGHT)
-        shape = (self.height, self.width)
         # [::-1] flips rows from "row 0 at y max" into the u = +y convention.
         rgba = np.asarray(rgba, dtype=np.uint8).reshape(*shape, 4)[::-1]
         zbuf = np.asarray(zbuf, dtype=np.float32).reshape(shape)[::-1]
@@ -109,7 +121,17 @@ class HeightmapCamera:
         n, f = np.float32(self.near), np.float32(self.far)
         dist = n / (1.0 - zbuf * ((f - n) / f))  # eye distance, inverting PyBullet's zbuf
         table = (seg < 0) | (seg == world.ground_id)  # nothing drawn there but the table
-        height = np.where(table, 0.0, np.maximum(np.float32(self.eye_z - self.bounds[2, 0]) - dist, 0.0))
+        height = np.where(table, np.float32(-1.0),
+                          np.maximum(np.float32(self.eye_z - self.bounds[2, 0]) - dist, 0.0))
+        if k > 1:  # each cell keeps its highest sample (the table below anything drawn)
+            blocks = (self.height, k, self.width, k)
+            order = height.reshape(blocks).transpose(0, 2, 1, 3).reshape(self.height, self.width, k * k)
+            best = order.argmax(-1)[..., None]
+            pick = lambda a: np.take_along_axis(  # noqa: E731
+                a.reshape(blocks + a.shape[2:]).swapaxes(1, 2).reshape(self.height, self.width, k * k, *a.shape[2:]),
+                best.reshape(best.shape + (1,) * (a.ndim - 2)), axis=2)[:, :, 0]
+            height, rgba, seg, table = pick(height), pick(rgba), pick(seg), pick(table)
+        height = np.maximum(height, 0.0)
         color = rgba[:, :, :3].copy()
         color[table] = TABLE_RGB
         return {

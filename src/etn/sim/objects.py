@@ -16,6 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: PyBullet keeps at most this many shapes of a compound collision or visual shape
+#: (it drops the rest without a word), so a body has at most this many parts.
+MAX_PARTS = 16
 #: Friction defaults: high enough that a placed 4 cm block stays put on the table
 #: and on other blocks; spinning friction stops idle rotation.
 LATERAL_FRICTION = 0.8
@@ -87,7 +90,8 @@ def make_body(world, parts, position, yaw: float = 0.0, mass: float = 0.1,
 
     Args:
         world: the :class:`etn.sim.world.World`.
-        parts: list of :class:`Box` / :class:`Cylinder` in the body frame.
+        parts: list of :class:`Box` / :class:`Cylinder` in the body frame, at most
+            :data:`MAX_PARTS`.
         position: (x, y, z) of the body frame in world metres, or (x, y) to
             rest the body's lowest part on the table (z = -lowest part bottom).
         yaw: body yaw about +z, radians.
@@ -102,6 +106,9 @@ def make_body(world, parts, position, yaw: float = 0.0, mass: float = 0.1,
     """
     p = world.p
     parts = list(parts)
+    for name, group in (("parts", parts), ("visual_parts", visual_parts or ())):
+        if len(group) > MAX_PARTS:
+            raise ValueError(f"a body has at most {MAX_PARTS} {name} (PyBullet drops the rest), got {len(group)}")
     if len(position) == 2:
         position = (position[0], position[1], -min(part.bottom for part in parts))
     static = fixed or not collision

@@ -34,22 +34,54 @@ COLORS = {
     "gray": (186, 176, 172),
 }
 COLORS = {k: tuple(c / 255.0 for c in v) + (1.0,) for k, v in COLORS.items()}
+#: Material colours of Ravens' URDFs that are not in :data:`COLORS` (rgba, 0..1): the outer
+#: tiles of its stands (``stacking/stand.urdf``, ``hanoi/stand.urdf``), the pure green of its
+#: target outlines (``corner-template``, ``square-template``, ``zone.urdf``), the dark grey
+#: of the kit silhouettes and the pallet's light wood (``pallet/pallet.urdf``).
+LIGHT_BROWN = (0.918, 0.688, 0.559, 1.0)
+DARK_BROWN = (0.306, 0.229, 0.186, 1.0)
+MARK_GREEN = (0.0, 1.0, 0.0, 1.0)
+DARK_GRAY = (0.2, 0.2, 0.2, 1.0)
+PALLET_WOOD = (0.8706, 0.7216, 0.5294, 1.0)
 
-#: Edge of the standard cube (m).
+# Dimensions are Ravens' (google-research/ravens, ravens/environments/assets/...): the
+# source file of each is named beside it; docs/RAVENS-FACTS.md has the comparison.
+
+#: Edge of the standard cube (m) (``stacking/block.urdf``).
 BLOCK_SIZE = 0.04
-#: L block: outer extent, arm width and height (m).
-ELL_EXTENT, ELL_ARM, ELL_HEIGHT = 0.1, 0.04, 0.04
-#: Fixture: gap between the block and the slot's walls on each side, wall thickness (m).
-FIXTURE_CLEARANCE, FIXTURE_WALL = 0.004, 0.01
-#: Bowl: outer diameter, wall height, wall and floor thickness (m).
-BOWL_DIAMETER, BOWL_HEIGHT, BOWL_WALL, BOWL_FLOOR = 0.12, 0.03, 0.006, 0.004
-#: Pyramid stand: x, y, z extent (m).
+#: L block: outer extent, arm width and height (m): two 8 x 3 x 4 cm boxes (``insertion/ell.urdf``).
+ELL_EXTENT, ELL_ARM, ELL_HEIGHT = 0.08, 0.03, 0.04
+#: Fixture: gap between the block and the slot's walls on each side, wall thickness (m):
+#: walls 2 mm thick around a slot 4.8 cm wide (``insertion/fixture.urdf``).
+FIXTURE_CLEARANCE, FIXTURE_WALL = 0.009, 0.002
+#: Bowl: rim diameter, height, wall and floor thickness (m) (``bowl/bowl.urdf``, its mesh
+#: scaled 1.25 x 1.25 x 0.25).
+BOWL_DIAMETER, BOWL_HEIGHT, BOWL_WALL, BOWL_FLOOR = 0.114, 0.035, 0.006, 0.006
+#: Pyramid stand: x, y, z extent (m): three 5 cm tiles along y (``stacking/stand.urdf``).
 STAND_SIZE = (0.05, 0.15, 0.005)
+#: The colours of a stand's three tiles, from -y to +y (``stacking/stand.urdf``, ``hanoi/stand.urdf``).
+STAND_TILE_COLORS = (LIGHT_BROWN, COLORS["brown"], DARK_BROWN)
 
 
 def rgba(color) -> tuple[float, float, float, float]:
     """A colour name from :data:`COLORS` or an rgba tuple."""
     return COLORS[color] if isinstance(color, str) else tuple(color)
+
+
+def random_brown(rng) -> tuple[float, float, float, float]:
+    """Ravens' cardboard colour (``ravens/tasks/task.py``): one shade s ~ U[0.5, 1.5) times
+    brown, so every box keeps brown's hue."""
+    s = float(rng.uniform(0.5, 1.5))
+    return tuple(min(1.0, s * c) for c in COLORS["brown"][:3]) + (1.0,)
+
+
+def tiled_body(world, tiles, position, yaw: float = 0.0) -> list[int]:
+    """A fixed body of several colours: one static body per ``(parts, color)`` tile, all
+    at the same pose (PyBullet draws one colour per body). Returns their ids."""
+    if len(position) == 2:
+        low = min(part.bottom for parts, _ in tiles for part in parts)
+        position = (position[0], position[1], -low)
+    return [make_body(world, parts, position, yaw=yaw, color=rgba(color), fixed=True) for parts, color in tiles]
 
 
 # ------------------------------------------------------------------ blocks
@@ -93,7 +125,7 @@ def ell_parts(extent: float = ELL_EXTENT, arm: float = ELL_ARM, height: float = 
 
 
 def ell_block(world, xy, yaw: float = 0.0, color="red", mass: float = 0.1) -> int:
-    """The block-insertion L block (0.1 x 0.1 x 0.04 m), origin at its centroid."""
+    """The block-insertion L block (0.08 x 0.08 x 0.04 m), origin at its centroid."""
     return make_body(world, ell_parts(), xy, yaw=yaw, mass=mass, color=rgba(color))
 
 
@@ -116,19 +148,26 @@ def ell_fixture_parts(extent: float = ELL_EXTENT, arm: float = ELL_ARM, height: 
     return _rect_parts(rects, height, _ell_centroid(extent, arm))
 
 
-def ell_fixture(world, xy, yaw: float = 0.0, color="brown") -> int:
+def ell_fixture(world, xy, yaw: float = 0.0, color="gray") -> int:
     """The fixed L slot of block-insertion; see :func:`ell_fixture_parts`."""
     return make_body(world, ell_fixture_parts(), xy, yaw=yaw, color=rgba(color), fixed=True)
 
 
 # ------------------------------------------------------------------- bowl
 def bowl_parts(diameter: float = BOWL_DIAMETER, height: float = BOWL_HEIGHT, wall: float = BOWL_WALL,
-               floor: float = BOWL_FLOOR, segments: int = 16) -> list:
-    """A round bowl: a thin floor disc and a ring of ``segments`` wall boxes."""
+               floor: float = BOWL_FLOOR, segments: int = 12) -> list:
+    """A round bowl: an octagonal floor (four crossed bands) and a ring of ``segments`` wall
+    boxes reaching the rim (``diameter``) at ``height``. Ravens' bowl flares out from its
+    base; this one is straight-walled, as its rim is what the camera sees from above (one
+    body holds at most 16 parts, :data:`~etn.sim.objects.MAX_PARTS`, too few for a stepped
+    flare). Boxes, not a cylinder: PyBullet shades a cylinder's cap unevenly."""
     r_mid = diameter / 2 - wall / 2
     # Each segment covers its arc plus a little, so the ring has no gaps.
     half_len = r_mid * math.tan(math.pi / segments) + wall / 2
-    parts = [Cylinder(diameter / 2, floor, (0.0, 0.0, floor / 2))]
+    # The floor's corners lie in the wall, its edges within a millimetre of the wall's inner face.
+    corner = diameter / 2 - wall / 2
+    inradius, half_side = corner * math.cos(math.pi / 8), corner * math.sin(math.pi / 8)
+    parts = [Box((inradius, half_side, floor / 2), (0.0, 0.0, floor / 2), yaw=k * math.pi / 4) for k in range(4)]
     for k in range(segments):
         phi = 2 * math.pi * k / segments
         parts.append(Box((wall / 2, half_len, height / 2),
@@ -137,24 +176,28 @@ def bowl_parts(diameter: float = BOWL_DIAMETER, height: float = BOWL_HEIGHT, wal
 
 
 def bowl(world, xy, yaw: float = 0.0, color="green", fixed: bool = True, mass: float = 0.1) -> int:
-    """A bowl of outer diameter 12 cm; ``fixed`` for goal bowls, movable for distractors."""
+    """A bowl 11.4 cm across its rim, 3.5 cm tall; ``fixed`` for goal bowls, movable for distractors."""
     return make_body(world, bowl_parts(), xy, yaw=yaw, mass=mass, color=rgba(color), fixed=fixed)
 
 
 # ------------------------------------------------------------------ stand
-def stand(world, xy, yaw: float = 0.0, color="gray") -> int:
-    """The fixed stack-block-pyramid stand, 0.05 x 0.15 x 0.005 m."""
-    parts = [Box(tuple(s / 2 for s in STAND_SIZE))]
-    return make_body(world, parts, xy, yaw=yaw, color=rgba(color), fixed=True)
+def stand(world, xy, yaw: float = 0.0) -> list[int]:
+    """The fixed stack-block-pyramid stand, 0.05 x 0.15 x 0.005 m: three 5 cm tiles along
+    y coloured :data:`STAND_TILE_COLORS`. Returns the tiles' ids."""
+    sx, sy, sz = STAND_SIZE
+    tiles = [([Box((sx / 2, sy / 6, sz / 2), (0.0, (k - 1) * sy / 3, 0.0))], color)
+             for k, color in enumerate(STAND_TILE_COLORS)]
+    return tiled_body(world, tiles, xy, yaw)
 
 
 # ----------------------------------------------------------------- marker
-def corner_marker_parts(box_size, bar: float = 0.005, length: float = 0.025,
+def corner_marker_parts(box_size, bar: float = 0.005, length: float = 0.05,
                         thickness: float = 0.001) -> list[Box]:
     """A flat L hugging the (+x, +y) corner of a box of ``box_size`` centred at the origin.
 
     Two bars ``bar`` wide run ``length`` along the box's +y and +x edges, just
-    outside them, meeting at the corner.
+    outside them, meeting at the corner (Ravens' ``corner/corner-template.urdf``: bars
+    5.5 x 0.5 cm, i.e. 5 cm along each edge plus the corner).
     """
     hx, hy = box_size[0] / 2, box_size[1] / 2
     z = thickness / 2
@@ -163,7 +206,7 @@ def corner_marker_parts(box_size, bar: float = 0.005, length: float = 0.025,
     return [along_x, along_y]
 
 
-def corner_marker(world, xy, box_size, yaw: float = 0.0, color="green") -> int:
+def corner_marker(world, xy, box_size, yaw: float = 0.0, color=MARK_GREEN) -> int:
     """The align-box-corner marker: visual only (no collision), static.
 
     Its body frame is the pose a box of ``box_size`` has when aligned with it.
@@ -183,15 +226,16 @@ def ring_parts(outer: float, inner: float, height: float, segments: int = 12) ->
 
 
 # ------------------------------------------------------------ towers of hanoi
-#: Peg spacing along the stand's y axis, peg radius and height above the base (m).
-HANOI_PEG_SPACING, HANOI_PEG_RADIUS, HANOI_PEG_HEIGHT = 0.12, 0.005, 0.06
-#: The stand's base plate: x, y, z extent (m).
-HANOI_BASE = (0.11, 0.35, 0.01)
-#: Disks, smallest first: rim inradii (m); hole inradius and thickness (m).
-HANOI_DISK_RADII = (0.032, 0.040, 0.048)
-HANOI_HOLE, HANOI_DISK_THICKNESS = 0.009, 0.015
+#: Peg spacing along the stand's y axis, peg radius and height above the base (m)
+#: (``hanoi/stand.urdf``).
+HANOI_PEG_SPACING, HANOI_PEG_RADIUS, HANOI_PEG_HEIGHT = 0.12, 0.005, 0.05
+#: The stand's base plate: x, y, z extent (m): three 12 cm tiles along y.
+HANOI_BASE = (0.12, 0.36, 0.01)
+#: Disks, smallest first: rim radii (m); hole radius and thickness (m) (``hanoi/disk0-2``).
+HANOI_DISK_RADII = (0.030, 0.035, 0.040)
+HANOI_HOLE, HANOI_DISK_THICKNESS = 0.015, 0.010
 #: Height (m) of the three feet under a disk's collision ring, and their distance from its centre.
-HANOI_FOOT, HANOI_FOOT_RADIUS = 0.001, 0.015
+HANOI_FOOT, HANOI_FOOT_RADIUS = 0.001, 0.022
 
 
 def hanoi_peg_xy(k: int) -> tuple[float, float]:
@@ -199,19 +243,26 @@ def hanoi_peg_xy(k: int) -> tuple[float, float]:
     return 0.0, (k - 1) * HANOI_PEG_SPACING
 
 
-def hanoi_stand_parts() -> list:
-    """The base plate (centred at the origin, resting on z = 0) and its three pegs."""
+def hanoi_stand_tiles() -> list[tuple[list, tuple]]:
+    """The stand as ``(parts, rgba)`` tiles: the base plate's three tiles (centred at the
+    origin, resting on z = 0) coloured :data:`STAND_TILE_COLORS`, with the three brown
+    pegs on the middle (brown) tile's body."""
     bx, by, bz = HANOI_BASE
-    parts = [Box((bx / 2, by / 2, bz / 2), (0.0, 0.0, bz / 2))]
+    tiles = [[Box((bx / 2, by / 6, bz / 2), (0.0, (k - 1) * by / 3, bz / 2))] for k in range(3)]
     for k in range(3):
         x, y = hanoi_peg_xy(k)
-        parts.append(Cylinder(HANOI_PEG_RADIUS, HANOI_PEG_HEIGHT, (x, y, bz + HANOI_PEG_HEIGHT / 2)))
-    return parts
+        tiles[1].append(Cylinder(HANOI_PEG_RADIUS, HANOI_PEG_HEIGHT, (x, y, bz + HANOI_PEG_HEIGHT / 2)))
+    return list(zip(tiles, STAND_TILE_COLORS))
 
 
-def hanoi_stand(world, xy, yaw: float = 0.0, color="gray") -> int:
-    """The fixed towers-of-hanoi stand; see :func:`hanoi_stand_parts`."""
-    return make_body(world, hanoi_stand_parts(), (xy[0], xy[1], 0.0), yaw=yaw, color=rgba(color), fixed=True)
+def hanoi_stand_parts() -> list:
+    """The base plate (centred at the origin, resting on z = 0) and its three pegs."""
+    return [part for parts, _ in hanoi_stand_tiles() for part in parts]
+
+
+def hanoi_stand(world, xy, yaw: float = 0.0) -> list[int]:
+    """The fixed towers-of-hanoi stand; see :func:`hanoi_stand_tiles`. Returns its bodies' ids."""
+    return tiled_body(world, hanoi_stand_tiles(), (xy[0], xy[1], 0.0), yaw)
 
 
 def hanoi_disk_parts(size: int, segments: int = 16) -> list[Box]:
@@ -226,8 +277,9 @@ def hanoi_disk_collision_parts(size: int, segments: int = 8) -> list[Box]:
     Why feet: a ring of boxes resting flat on another touches it with every pair of
     overlapping boxes, four points each (~180 contact points per pair of stacked disks,
     1.4 ms per step for a tower of three). Three 4 mm feet, ``HANOI_FOOT`` tall, at
-    ``HANOI_FOOT_RADIUS`` from the centre (over every disk's annulus and the base
-    plate) carry the disk instead: ~4x fewer contacts, a stable tripod, same thickness.
+    ``HANOI_FOOT_RADIUS`` from the centre (over every disk's annulus, between the hole and
+    the smallest rim, and over the base plate) carry the disk instead: ~4x fewer
+    contacts, a stable tripod, same thickness.
     """
     t, foot = HANOI_DISK_THICKNESS, HANOI_FOOT
     ring = [Box((b.half_extents[0], b.half_extents[1], b.half_extents[2] - foot / 2),
@@ -255,7 +307,7 @@ BEAD_SPACING = ROPE_LENGTH / ROPE_BEADS
 ROPE_LINK_FORCE = 100.0
 
 
-def rope(world, base, direction=(0.0, 0.0, 1.0), end_color=(0.9, 0.9, 0.9, 1.0), color="red") -> list[int]:
+def rope(world, base, direction=(0.0, 0.0, 1.0), end_color=(1.0, 1.0, 1.0, 1.0), color="red") -> list[int]:
     """A rope of :data:`ROPE_BEADS` beads from ``base`` (x, y, z) along ``direction``.
 
     Each bead is a rigid body (box collision, sphere drawn) so the suction picks
@@ -283,14 +335,15 @@ def rope(world, base, direction=(0.0, 0.0, 1.0), end_color=(0.9, 0.9, 0.9, 1.0),
     return beads
 
 
-def square_outline_parts(side: float = ROPE_LENGTH, width: float = 0.005, thickness: float = 0.001) -> list[Box]:
-    """Three sides of a square of ``side`` centred at the origin, open at +x."""
-    h, z = side / 2, thickness / 2
-    return [Box((width / 2, h + width / 2, z), (-h, 0.0, z)),
-            Box((h, width / 2, z), (0.0, h, z)), Box((h, width / 2, z), (0.0, -h, z))]
+def square_outline_parts(side: float = ROPE_LENGTH, width: float = 0.01, thickness: float = 0.001) -> list[Box]:
+    """Three sides of a square of ``side`` centred at the origin, open at +x: lines ``width``
+    wide just inside the square's edge (Ravens' ``square/square-template.urdf``)."""
+    h, z, m = side / 2, thickness / 2, side / 2 - width / 2
+    return [Box((width / 2, h, z), (-m, 0.0, z)),
+            Box((h, width / 2, z), (0.0, m, z)), Box((h, width / 2, z), (0.0, -m, z))]
 
 
-def square_outline(world, xy, yaw: float = 0.0, color="green") -> int:
+def square_outline(world, xy, yaw: float = 0.0, color=MARK_GREEN) -> int:
     """The manipulating-rope target outline: visual only (no collision), static."""
     return make_body(world, square_outline_parts(), (xy[0], xy[1], 0.0), yaw=yaw, color=rgba(color),
                      collision=False)

@@ -25,8 +25,7 @@ class AlignBoxCorner(Task):
         corner = self.scene_pose(rng, (sx + 0.02, sy + 0.02), "corner")  # box + marker
         shapes.corner_marker(world, corner[:2], size, corner[2])
         pose = self.scene_pose(rng, (sx, sy), "box")
-        brown = (0.45 + 0.15 * rng.random(), 0.3 + 0.1 * rng.random(), 0.2 + 0.05 * rng.random(), 1.0)
-        box = shapes.box(world, pose[:2], size, pose[2], color=brown)
+        box = shapes.box(world, pose[:2], size, pose[2], color=shapes.random_brown(rng))
         # Sides swapped: turned by 90 (or 270) degrees, shifted so that its (+x, +y)
         # corner still meets the marker's corner.
         shift = ((sx - sy) / 2, (sy - sx) / 2)

@@ -33,8 +33,7 @@ from etn.sim.grasp import FLOOR_CLEARANCE, grasp_place, plan_grasp, tool_floor
 from etn.tasks.align_box_corner import AlignBoxCorner
 from etn.tasks.base import compose, planar_pose, symmetric_yaw_error
 from etn.tasks.block_insertion import BlockInsertion
-from etn.tasks.palletizing_boxes import (BOX_SIZE, DECK, PALLET_POSE, RUNNER, STACK_DIM,
-                                         PalletizingBoxes)
+from etn.tasks.palletizing_boxes import PALLET_POSE, PalletizingBoxes, stack_slots
 from etn.tasks.place_red_in_green import PlaceRedInGreen
 from etn.tasks.stack_block_pyramid import StackBlockPyramid
 
@@ -218,24 +217,9 @@ class StackBlockPyramidGripper(GripperTask, StackBlockPyramid):
         return [target[2]]
 
 
-#: Gaps (m) between the boxes of a layer: across their short sides (where the fingers go)
-#: and between their ends.
+#: Gaps (m) between the boxes of a layer: between their long sides (where the fingers go)
+#: and between their ends; the layout is palletizing-boxes', spread out.
 PALLET_FINGER_GAP, PALLET_END_GAP = 0.035, 0.02
-
-
-def gripper_stack_slots() -> list[np.ndarray]:
-    """(x, y, z, yaw) of the 18 slots in the pallet's frame, building order, spread out for
-    the fingers: 3 x 2 per layer as in palletizing-boxes, layers turned by 90 degrees."""
-    lx, sy, sz = BOX_SIZE
-    slots = []
-    for k in range(STACK_DIM[2]):
-        along = [(i - 0.5) * (lx + PALLET_END_GAP) for i in range(2)]
-        across = [(j - 1) * (sy + PALLET_FINGER_GAP) for j in range(3)]
-        z = RUNNER + DECK + (k + 0.5) * sz
-        for a in along:
-            for b in across:
-                slots.append(np.array([a, b, z, 0.0]) if k % 2 == 0 else np.array([b, a, z, math.pi / 2]))
-    return slots
 
 
 class PalletizingBoxesGripper(GripperTask, PalletizingBoxes):
@@ -243,7 +227,8 @@ class PalletizingBoxesGripper(GripperTask, PalletizingBoxes):
 
     def reset(self, world, rng):
         super().reset(world, rng)
-        self.slots = [s + np.array([*PALLET_POSE[:2], 0.0, PALLET_POSE[2]]) for s in gripper_stack_slots()]
+        origin = np.array([*PALLET_POSE[:2], 0.0, PALLET_POSE[2]])
+        self.slots = [s + origin for s in stack_slots(PALLET_END_GAP, PALLET_FINGER_GAP)]
         self.goals[0].targets = np.array([(s[0], s[1], s[3]) for s in self.slots])
 
     def place_closings(self, target):

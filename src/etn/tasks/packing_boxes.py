@@ -1,10 +1,11 @@
 """packing-boxes: pack the boxes into a brown container that they fill exactly.
 
-The container's inner size is random (x, y 5-30 cm, 5 cm high); its floor is cut by
-a random k-d partition into boxes (every side at least 5 cm unless the container
-is smaller, 1 cm between boxes and to the walls), which are scattered with random
-poses. Zone metric: the share of the boxes' points inside the container. The oracle
-puts each box on its slot of the partition.
+As Ravens' ``ravens/tasks/packing_boxes.py``: the container's size DIM, measured between
+its walls' centre lines, is random (x, y 5-30 cm; 5 cm high, walls 2 mm thick). The
+area 1 cm inside DIM is cut by a random k-d partition into boxes 5 cm high (every side
+at least 4.5 cm unless the container is smaller, 1 cm between boxes), which are
+scattered with random poses. Zone metric: the share of the boxes' points inside DIM.
+The oracle puts each box on its slot of the partition.
 """
 
 from __future__ import annotations
@@ -17,10 +18,14 @@ from etn.sim import shapes
 from etn.sim.objects import Box, make_body
 from etn.tasks.base import Goal, Task, compose
 
-#: Container: inner side range, wall height and thickness, floor thickness (m).
+#: Container: range of DIM (between the walls' centre lines), wall height and
+#: thickness, floor thickness (m) (``container/container-template.urdf``).
 SIDE_RANGE = (0.05, 0.3)
-HEIGHT, WALL, FLOOR = 0.05, 0.005, 0.002
-#: Boxes: smallest side produced by a cut, gap between boxes and to the walls (m).
+HEIGHT, WALL, FLOOR = 0.05, 0.002, 0.002
+#: The boxes fill DIM less this margin on every side (m), 5 cm high.
+INSET = 0.01
+#: Boxes: a side longer than twice MIN_SIDE may be cut, at least MIN_SIDE from either
+#: end; the two halves are MARGIN apart (m).
 MIN_SIDE, MARGIN = 0.05, 0.01
 BOX_COLORS = ("blue", "red", "green", "orange", "yellow", "purple", "pink", "cyan", "gray")
 #: Scenes whose boxes do not all fit on the table are drawn again (a new container).
@@ -28,29 +33,29 @@ MAX_TRIES = 20
 
 
 def kd_partition(rng, lo, hi, min_side: float = MIN_SIDE, margin: float = MARGIN) -> list[tuple]:
-    """Split the rectangle [lo, hi] (2-d, m) recursively into cells (lo, hi).
+    """Split the rectangle [lo, hi] (2-d, m) recursively into cells (lo, hi), Ravens' rule.
 
-    A side longer than ``2 min_side + margin`` may be cut (one of the long sides,
-    uniformly); the cut leaves at least ``min_side`` on each side and a ``margin`` gap.
+    A side longer than ``2 min_side`` may be cut (one of the long sides, uniformly) at a
+    point at least ``min_side`` from either end; the two halves are ``margin`` apart, so
+    no cell side is shorter than ``min_side - margin / 2``.
     """
     lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
-    axes = np.flatnonzero(hi - lo > 2 * min_side + margin)
+    axes = np.flatnonzero(hi - lo > 2 * min_side)
     if len(axes) == 0:
         return [(lo, hi)]
     axis = int(rng.choice(axes))
-    cut = rng.uniform(lo[axis] + min_side + margin / 2, hi[axis] - min_side - margin / 2)
+    cut = rng.uniform(lo[axis] + min_side, hi[axis] - min_side)
     hi_a, lo_b = hi.copy(), lo.copy()
     hi_a[axis], lo_b[axis] = cut - margin / 2, cut + margin / 2
     return kd_partition(rng, lo, hi_a, min_side, margin) + kd_partition(rng, lo_b, hi, min_side, margin)
 
 
-def container_parts(sx: float, sy: float) -> list[Box]:
-    """A floor and four walls around an inner area sx x sy centred at the origin."""
-    ox, oy = sx / 2 + WALL, sy / 2 + WALL
-    z = HEIGHT / 2
-    return [Box((ox, oy, FLOOR / 2), (0.0, 0.0, FLOOR / 2)),
-            Box((WALL / 2, oy, z), (ox - WALL / 2, 0.0, z)), Box((WALL / 2, oy, z), (-ox + WALL / 2, 0.0, z)),
-            Box((sx / 2, WALL / 2, z), (0.0, oy - WALL / 2, z)), Box((sx / 2, WALL / 2, z), (0.0, -oy + WALL / 2, z))]
+def container_parts(dx: float, dy: float) -> list[Box]:
+    """A floor and four walls centred on the sides of a dx x dy rectangle at the origin."""
+    hx, hy, z, t = dx / 2, dy / 2, HEIGHT / 2, WALL / 2
+    return [Box((hx + t, hy + t, FLOOR / 2), (0.0, 0.0, FLOOR / 2)),
+            Box((t, hy + t, z), (hx, 0.0, z)), Box((t, hy + t, z), (-hx, 0.0, z)),
+            Box((hx - t, t, z), (0.0, hy, z)), Box((hx - t, t, z), (0.0, -hy, z))]
 
 
 class PackingBoxes(Task):
@@ -62,8 +67,8 @@ class PackingBoxes(Task):
         for _ in range(MAX_TRIES):
             self._occupied[:] = False
             size = rng.uniform(SIDE_RANGE[0], SIDE_RANGE[1], 2)
-            container = self.random_pose(rng, (size[0] + 2 * WALL, size[1] + 2 * WALL))
-            inner = size / 2 - MARGIN / 2
+            container = self.random_pose(rng, (size[0] + WALL, size[1] + WALL))
+            inner = size / 2 - INSET
             cells = kd_partition(rng, -inner, inner)
             poses = [self.random_pose(rng, tuple(hi - lo)) for lo, hi in cells]
             if container is not None and all(p is not None for p in poses):
@@ -74,7 +79,7 @@ class PackingBoxes(Task):
                   fixed=True)
         boxes, targets = [], []
         for (lo, hi), pose in zip(cells, poses):
-            extent = (*(hi - lo), HEIGHT - FLOOR)
+            extent = (*(hi - lo), HEIGHT)
             color = BOX_COLORS[int(rng.integers(len(BOX_COLORS)))]
             box = shapes.box(world, pose[:2], extent, pose[2], color=color)
             self.sizes[box] = extent

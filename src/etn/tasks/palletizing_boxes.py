@@ -1,7 +1,8 @@
 """palletizing-boxes: stack 18 boxes, arriving one at a time, on a pallet (zone metric).
 
-The pallet is fixed at (0.5, 0.25). The boxes (about 9 x 5.7 x 5.7 cm) make a
-0.19 m cube of 3 layers of 2 x 3, each layer turned by 90 degrees. They wait out of
+The pallet (Ravens': 0.30 x 0.25 x 0.0375 m) is fixed at (0.5, 0.25). The boxes (about
+9 x 5.7 x 5.7 cm, cardboard shades) make a 0.19 m cube of 3 layers of 2 x 3, each layer
+turned by 90 degrees. They wait out of
 sight; one is dropped at (0.5, -0.25, 0.1) with a random yaw whenever no box is in
 the spawn half (y in [-0.5, 0]) of the workspace. Zone metric: the share of the
 boxes' points over the pallet's 0.3 x 0.25 zone (boxes not yet spawned count as
@@ -14,12 +15,22 @@ import math
 
 import numpy as np
 
+from etn.sim import shapes
 from etn.sim.objects import Box, make_body
 from etn.tasks.base import Goal, Task, planar_pose
 
 PALLET_POSE = np.array([0.5, 0.25, 0.0])
-#: The pallet: deck extent (m), deck thickness and runner height (m).
-PALLET_SIZE, DECK, RUNNER = (0.3, 0.25), 0.008, 0.012
+#: The pallet (``pallet/pallet.urdf``, its mesh scaled by 0.25): extent (m), and the heights
+#: (m) of its bottom and top; it collides as one solid block (PyBullet's convex hull of the
+#: mesh), while its top boards, stringers and bottom boards are drawn.
+PALLET_SIZE, PALLET_BOTTOM, PALLET_TOP = (0.3, 0.25), 0.00125, 0.03875
+#: Drawn structure: the x spans (m) of the 7 top deck boards (5 mm thick, along y), of the
+#: bottom boards (the top ones but the second and sixth), and the y of the three 1 cm
+#: stringers along x between the decks.
+TOP_BOARDS = ((-0.15, -0.115), (-0.0975, -0.0725), (-0.055, -0.03), (-0.0125, 0.0125), (0.03, 0.055),
+              (0.0725, 0.0975), (0.115, 0.15))
+BOTTOM_BOARDS = TOP_BOARDS[:1] + TOP_BOARDS[2:5] + TOP_BOARDS[6:]
+STRINGERS_Y, BOARD, STRINGER = (-0.12, 0.0, 0.12), 0.005, 0.01
 ZONE_SIZE = (0.3, 0.25)
 #: The stack: edge of the cube, gap between boxes (m), boxes per (x, y, z).
 STACK, GAP, STACK_DIM = 0.19, 0.01, (2, 3, 3)
@@ -30,31 +41,39 @@ SPAWN_XYZ = (0.5, -0.25, 0.1)
 SPAWN_Y = (-0.5, 0.0)
 #: A slot is taken when a box centre is this close to it, in xy and in z (m).
 SLOT_TOL = 0.02
-#: Light wood for the pallet; the boxes get random cardboard shades.
-PALLET_RGBA = (0.82, 0.72, 0.52, 1.0)
 
 
 def pallet_parts() -> list[Box]:
-    """A deck on three runners along x, resting on z = 0, centred at the origin."""
+    """The pallet's collision: one block between PALLET_BOTTOM and PALLET_TOP, in a frame at
+    the pallet's centre at z = 0."""
     sx, sy = PALLET_SIZE
-    parts = [Box((sx / 2, sy / 2, DECK / 2), (0.0, 0.0, RUNNER + DECK / 2))]
-    for y in (-(sy / 2 - 0.02), 0.0, sy / 2 - 0.02):
-        parts.append(Box((sx / 2, 0.02, RUNNER / 2), (0.0, y, RUNNER / 2)))
-    return parts
+    h = (PALLET_TOP - PALLET_BOTTOM) / 2
+    return [Box((sx / 2, sy / 2, h), (0.0, 0.0, PALLET_BOTTOM + h))]
 
 
-def stack_slots() -> list[np.ndarray]:
+def pallet_visual_parts() -> list[Box]:
+    """The pallet as drawn: top boards, stringers and bottom boards (same frame)."""
+    sx, sy = PALLET_SIZE
+    z_top, z_bottom = PALLET_TOP - BOARD / 2, PALLET_BOTTOM + BOARD / 2
+    z_mid, h_mid = (PALLET_TOP + PALLET_BOTTOM) / 2, (PALLET_TOP - PALLET_BOTTOM) / 2 - BOARD
+    boards = [Box(((x1 - x0) / 2, sy / 2, BOARD / 2), ((x0 + x1) / 2, 0.0, z)) for boards, z in
+              ((TOP_BOARDS, z_top), (BOTTOM_BOARDS, z_bottom)) for x0, x1 in boards]
+    return boards + [Box((sx / 2, STRINGER / 2, h_mid), (0.0, y, z_mid)) for y in STRINGERS_Y]
+
+
+def stack_slots(end_gap: float = GAP, side_gap: float = GAP) -> list[np.ndarray]:
     """(x, y, z, yaw) of the 18 box slots in the pallet's frame, in building order (bottom
-    layer first). Even layers have the boxes' long sides along x, odd ones along y."""
+    layer first), ``end_gap`` between the boxes' ends and ``side_gap`` between their long
+    sides (m). As in Ravens, even layers have the boxes' long sides along y, odd ones along x."""
     lx, sy, sz = BOX_SIZE
     slots = []
     for k in range(STACK_DIM[2]):
-        along = [(i - 0.5) * (lx + GAP) for i in range(2)]
-        across = [(j - 1) * (sy + GAP) for j in range(3)]
-        z = RUNNER + DECK + (k + 0.5) * sz
+        along = [(i - 0.5) * (lx + end_gap) for i in range(2)]
+        across = [(j - 1) * (sy + side_gap) for j in range(3)]
+        z = PALLET_TOP + (k + 0.5) * sz
         for a in along:
             for b in across:
-                slots.append(np.array([a, b, z, 0.0]) if k % 2 == 0 else np.array([b, a, z, math.pi / 2]))
+                slots.append(np.array([b, a, z, math.pi / 2]) if k % 2 == 0 else np.array([a, b, z, 0.0]))
     return slots
 
 
@@ -65,13 +84,13 @@ class PalletizingBoxes(Task):
     def reset(self, world, rng):
         super().reset(world, rng)
         self.reserve(PALLET_POSE, PALLET_SIZE)
-        make_body(world, pallet_parts(), PALLET_POSE[:2], yaw=PALLET_POSE[2], color=PALLET_RGBA, fixed=True)
+        make_body(world, pallet_parts(), (*PALLET_POSE[:2], 0.0), yaw=PALLET_POSE[2], color=shapes.PALLET_WOOD,
+                  fixed=True, visual_parts=pallet_visual_parts())
         self.slots = [s + np.array([*PALLET_POSE[:2], 0.0, PALLET_POSE[2]]) for s in stack_slots()]
         self.boxes = []
         for i in range(len(self.slots)):  # out of sight, resting on the ground, until spawned
             hidden = (10.0 + 0.15 * (i % 6), 0.15 * (i // 6), BOX_SIZE[2] / 2)
-            color = (0.45 + 0.15 * rng.random(), 0.3 + 0.1 * rng.random(), 0.2 + 0.05 * rng.random(), 1.0)
-            box = make_body(world, [Box(tuple(s / 2 for s in BOX_SIZE))], hidden, color=color)
+            box = make_body(world, [Box(tuple(s / 2 for s in BOX_SIZE))], hidden, color=shapes.random_brown(rng))
             self.sizes[box] = BOX_SIZE
             self.boxes.append(box)
         self.waiting = list(self.boxes)

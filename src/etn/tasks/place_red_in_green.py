@@ -1,7 +1,8 @@
 """place-red-in-green: each red block into a green bowl (5 cm, rotation ignored).
 
-1-3 fixed green bowls, 1..n_bowls red blocks and up to 10 movable distractors
-(blocks of any colour but red, bowls of any colour but green).
+1-3 fixed green bowls, 1..n_bowls red blocks and up to 10 movable distractors, each a
+block or a bowl at random; their colours cycle through Ravens' palette without red (for
+blocks) or green (for bowls), distractor k taking colour k (``ravens/tasks/place_red_in_green.py``).
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ from etn.sim import shapes
 from etn.tasks.base import Goal, Task
 
 N_DISTRACTORS = 10
+#: Ravens' palette order (``ravens/utils/utils.py``), which the distractors cycle through.
+PALETTE = ("blue", "red", "green", "orange", "yellow", "purple", "pink", "cyan", "brown", "gray")
 
 
 class PlaceRedInGreen(Task):
@@ -30,11 +33,10 @@ class PlaceRedInGreen(Task):
             pose = self.scene_pose(rng, block_size, "block")
             blocks.append(shapes.block(world, pose[:2], pose[2], color="red"))
 
-        colors = sorted(shapes.COLORS)
-        for _ in range(N_DISTRACTORS):  # skipped when the table is full, as in Ravens
+        for k in range(N_DISTRACTORS):  # skipped when the table is full
             is_block = rng.random() > 0.5
-            palette = [c for c in colors if c != ("red" if is_block else "green")]
-            color = palette[int(rng.integers(len(palette)))]
+            palette = [c for c in PALETTE if c != ("red" if is_block else "green")]
+            color = palette[k % len(palette)]
             pose = self.random_pose(rng, block_size if is_block else bowl_parts)
             if pose is None:
                 continue

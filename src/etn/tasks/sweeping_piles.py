@@ -52,9 +52,11 @@ CUBE_SIZE, CUBE_MASS, CUBE_FRICTION = 0.01, 0.001, 0.5
 PILE_X, PILE_Y = (0.4, 0.6), (-0.1, 0.1)
 CUBE_GAP = 0.0145
 ZONE_SIZE = (0.12, 0.12)
-#: Width and thickness (m) of the drawn zone outline (inside the zone's edge).
-ZONE_LINE, ZONE_THICKNESS = 0.004, 0.001
-CUBE_COLOR, ZONE_COLOR = "blue", "green"
+#: Width and thickness (m) of the drawn zone outline (inside the zone's edge): Ravens'
+#: ``zone/zone.urdf`` (a 6 mm band, 1 mm thick).
+ZONE_LINE, ZONE_THICKNESS = 0.006, 0.001
+#: Ravens' colours: the cubes keep ``block/small.urdf``'s red; the zone is pure green.
+CUBE_COLOR, ZONE_COLOR = "red", shapes.MARK_GREEN
 #: After an action, cubes slower than this (m/s, rad/s) are put to sleep.
 SLEEP_SPEED, SLEEP_SPIN = 0.005, 0.5
 

@@ -12,12 +12,12 @@ from etn import geometry
 from etn.sim import shapes
 from etn.tasks.base import Goal, Task, compose, planar_pose
 
-COLORS = ("red", "green", "blue")  # smallest to largest
-#: Grasp this far (m) from a disk's centre at least, so the cup (radius 12 mm) stays
-#: clear of the peg through the hole.
-PICK_MIN_RADIUS = 0.022
+COLORS = ("red", "yellow", "green")  # smallest to largest, Ravens' hanoi/disk0-2.urdf
+#: Grasp this far (m) from a disk's centre at least, so the cup stays clear of the peg
+#: through the hole ...
+PICK_MIN_RADIUS = 0.019
 #: ... and this far inside its rim at least.
-PICK_RIM_MARGIN = 0.004
+PICK_RIM_MARGIN = 0.003
 
 
 def hanoi_moves(n: int, source: int = 0, spare: int = 1, target: int = 2) -> list[tuple[int, int]]:
