@@ -336,6 +336,7 @@ class _Folder:
     ledger: dict  # what ``ledger.json`` holds; ``failed_seeds`` and ``next_seed`` grow
     n_stored: int  # episodes in the folder
     index: int  # file index of the next episode
+    renderer: str | None = None  # what drew the stored episodes (None: none stored yet)
 
 
 def _check_request(task: str, split: str, episodes, workers, env_factory) -> tuple[int, int]:
@@ -381,7 +382,8 @@ def _resume(out: Path, task: str, split: str) -> _Folder:
     ledger = {"format_version": FORMAT_VERSION, "task": task, "split": split, "first_seed": first,
               "seed_step": step, "next_seed": next_seed, "failed_seeds": failed_seeds,
               "etn_version": etn_version()}
-    return _Folder(out, task, split, step, ledger, n_stored=len(ds), index=ds.next_index())
+    renderer = ds.meta(len(ds) - 1)["renderer"] if len(ds) else None
+    return _Folder(out, task, split, step, ledger, n_stored=len(ds), index=ds.next_index(), renderer=renderer)
 
 
 def _handle(folder: _Folder, seed: int, result: dict) -> bool:
@@ -389,6 +391,9 @@ def _handle(folder: _Folder, seed: int, result: dict) -> bool:
     if "error" in result:
         raise RuntimeError(f"{folder.task} seed {seed} raised {result['error']}\n{result['traceback']}")
     stored = result["total_reward"] > SUCCESS_THRESHOLD
+    if folder.renderer not in (None, result["renderer"]):
+        raise DatasetError(folder.out, f"its episodes were drawn by {folder.renderer!r}, this etn draws "
+                                       f"{result['renderer']!r} (another camera or scenes); use another --out")
     if stored:
         save_episode(folder.out / episode_filename(folder.index, seed), _to_episode(result, folder.task, folder.split))
         folder.index += 1

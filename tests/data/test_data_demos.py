@@ -61,6 +61,21 @@ def test_single_run_seeds_and_ledger(tmp_path):
     assert again["new"] == 0 and again["attempted"] == 0 and EpisodeDir(tmp_path).seeds() == FAKE_SEEDS[:4]
 
 
+def test_resume_refuses_episodes_drawn_by_another_renderer(tmp_path):
+    """A folder filled before the camera or the scenes changed is not topped up with new ones."""
+    gen(tmp_path, 2)
+
+    def redrawn(task, split):
+        env = FAKE(task, split)
+        env.renderer = "fake-v2"
+        return env
+
+    with pytest.raises(DatasetError, match="drawn by 'fake', this etn draws 'fake-v2'"):
+        gen(tmp_path, 4, factory=redrawn)
+    assert EpisodeDir(tmp_path).seeds() == FAKE_SEEDS[:2]  # nothing was added
+    assert gen(tmp_path, 3)["new"] == 1  # the same renderer goes on
+
+
 def test_env_protocol_names_what_is_missing(tmp_path):
     assert demos.check_demo_env(FAKE("fake-task", "train")).renderer == "fake"
 

@@ -29,6 +29,22 @@ def test_registry_and_pose(scene_world):
     assert w.rigid_ids == [] and w.fixed_ids == []
 
 
+def test_a_body_of_more_parts_than_pybullet_keeps_is_refused(scene_world):
+    """PyBullet keeps 16 shapes of a compound and silently drops the rest (a bowl of 17 parts
+    lost a wall); make_body says so instead."""
+    from etn.sim.objects import MAX_PARTS, Box, make_body
+
+    w = scene_world
+    w.reset()
+    parts = [Box((0.002, 0.002, 0.002), (0.005 * i, 0.0, 0.0)) for i in range(MAX_PARTS)]
+    body = make_body(w, parts, (0.5, 0.0), fixed=True)
+    assert len(w.p.getVisualShapeData(body)) == len(w.p.getCollisionShapeData(body, -1)) == MAX_PARTS
+    with pytest.raises(ValueError, match="at most 16 parts"):
+        make_body(w, parts + parts[:1], (0.5, 0.2))
+    with pytest.raises(ValueError, match="at most 16 visual_parts"):
+        make_body(w, parts[:2], (0.5, 0.2), visual_parts=parts + parts[:1])
+
+
 def test_settle_drops_block_onto_table(scene_world):
     w = scene_world
     w.reset()
