@@ -187,10 +187,9 @@ def _parallel(agent, config, task, seeds, device, workers, bar, keep_frames) -> 
     from etn.checkpoint import learnable_state
 
     state = save_tensors(learnable_state(agent))
-    config = config.to_dict() if hasattr(config, "to_dict") else dict(config)
     by_seed = {}
     pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_init_worker, initargs=(task, config, state, device))
+                               initializer=_init_worker, initargs=(task, config.to_dict(), state, device))
     try:
         futures = [pool.submit(_worker_episode, seed, keep_frames) for seed in seeds]
         for future in as_completed(futures):
