@@ -319,7 +319,7 @@ def bench_learn(
     ray: Optional[str] = typer.Option(None, "--ray", metavar="ADDRESS",
                                       help="run every cell as a Ray task: 'local' starts Ray on this machine, "
                                            "else a cluster address (auto, HOST:6379, ray://HOST:10001; --root "
-                                           "on a file system all nodes see); needs pip install -e '.[ray]'"),
+                                           "on a file system all nodes see); needs Ray, the optional 'ray' extra"),
 ) -> None:
     """Train and evaluate agents side by side on the same data and budget (Table 1 layout)."""
     from etn.bench import learn
