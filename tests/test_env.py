@@ -40,7 +40,9 @@ def test_spaces_and_first_observation(env):
     assert obs["depth"].shape == (320, 160) and obs["depth"].dtype == np.float32
     assert obs["pixel_size"].shape == () and obs["pixel_size"] == np.float32(0.003125)
     assert obs["bounds"].shape == (3, 2) and obs["bounds"].dtype == np.float32
+    state = info.pop("state")  # the ground-truth state (tests/tasks/test_gt_state.py)
     assert info == {"task": "block-insertion", "seed": 1, "total_reward": 0.0, "step": 0}
+    assert state.shape == (2, 8) and state.dtype == np.float32
     assert obs["depth"].max() > 0.03  # the block and the fixture are in view
     low, high = env.action_space["pick"].low, env.action_space["pick"].high
     assert np.allclose(low, [0.25, -0.5, -math.pi]) and np.allclose(high, [0.75, 0.5, math.pi])

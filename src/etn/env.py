@@ -20,7 +20,11 @@ and ``info["failure"]`` says why); ``truncated`` when ``task.max_steps`` steps w
 
 ``info`` always has ``task``, ``seed``, ``total_reward`` (the episode's score so far) and
 ``step``; after a step also ``motion`` (what the primitive did: "placed", "nothing
-grasped", ...), ``score`` and ``goals_left``, or ``failure``.
+grasped", ...), ``score`` and ``goals_left``, or ``failure``. Tasks with a ground-truth
+state layout (``Task.state_slots``: all of them) add ``state``: the poses and sizes of the task's objects,
+fixtures and distractors (``etn.state``; float32 (S, 8), S fixed per task). It is in ``info``,
+not in the observation: it is the simulator's privileged knowledge, not what a robot's cameras
+see; the evaluation loop hands it to the GT-state policies as ``obs["state"]``.
 
 :meth:`EtnEnv.oracle_action` gives the expert's action for the current state, drawing its
 random choices from a generator seeded by the episode's seed: same seed, same demo.
@@ -268,8 +272,12 @@ class EtnEnv(gymnasium.Env):
                                       [v.t for v in self._views], fill=True)
 
     def _info(self, **extra) -> dict:
-        return {"task": self.task_name, "seed": self._seed, "total_reward": float(self.task.total),
+        info = {"task": self.task_name, "seed": self._seed, "total_reward": float(self.task.total),
                 "step": self._steps, **extra}
+        state = self.task.state(self.world)
+        if state is not None:
+            info["state"] = state
+        return info
 
 
 def parse_action(action) -> tuple[tuple[float, float, float], tuple[float, float, float]]:

@@ -61,6 +61,26 @@ class Cylinder:
         return self.offset[2] - 0.5 * self.height
 
 
+def extent(parts) -> tuple[float, float, float]:
+    """Full extents (sx, sy, sz) in m of the bounding box, in the body frame, of ``parts``.
+
+    A cylinder counts as its bounding square; a part turned by its ``yaw`` by its turned corners.
+    """
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for part in parts:
+        if isinstance(part, Cylinder):
+            hx = hy = part.radius
+            hz = 0.5 * part.height
+        else:
+            hx, hy, hz = part.half_extents
+        c, s = np.cos(part.yaw), np.sin(part.yaw)
+        corners = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]]) @ np.array([[c, s], [-s, c]])
+        xyz = np.concatenate([corners, np.zeros((4, 1))], axis=1) + np.asarray(part.offset, dtype=np.float64)
+        lo = np.minimum(lo, np.min(xyz, axis=0) - [0.0, 0.0, hz])
+        hi = np.maximum(hi, np.max(xyz, axis=0) + [0.0, 0.0, hz])
+    return tuple(float(v) for v in hi - lo)
+
+
 def _shape_args(p, parts) -> dict:
     """Keyword arguments shared by createCollisionShapeArray and createVisualShapeArray."""
     args = dict(shapeTypes=[], halfExtents=[], radii=[], lengths=[],
@@ -133,7 +153,7 @@ def make_body(world, parts, position, yaw: float = 0.0, mass: float = 0.1,
     p.changeVisualShape(body, -1, rgbaColor=list(color), specularColor=[0, 0, 0])
     if collision:
         p.changeDynamics(body, -1, lateralFriction=friction, spinningFriction=SPINNING_FRICTION)
-    world.add_body(body, kind or ("fixed" if static else "rigid"))
+    world.add_body(body, kind or ("fixed" if static else "rigid"), extent=extent(parts))
     return body
 
 

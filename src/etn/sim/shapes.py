@@ -331,7 +331,7 @@ def rope(world, base, direction=(0.0, 0.0, 1.0), end_color=(1.0, 1.0, 1.0, 1.0),
             link = p.createConstraint(beads[-1], -1, bead, -1, p.JOINT_POINT2POINT, [0, 0, 0],
                                       parentFramePosition=half, childFramePosition=[-h for h in half])
             p.changeConstraint(link, maxForce=ROPE_LINK_FORCE)
-        beads.append(world.add_body(bead, "rigid"))
+        beads.append(world.add_body(bead, "rigid", extent=(2 * BEAD_HALF,) * 3))
     return beads
 
 

@@ -91,6 +91,7 @@ class World:
         self.ground_id = -1
         self.steps = 0
         self._kinds: dict[int, str] = {}
+        self._extents: dict[int, tuple[float, float, float]] = {}
         self.camera_hidden_ids: list[int] = []
         self._kinematics = None  # the robot's IK client, kept across resets
         self._soft_resets = 0
@@ -125,6 +126,7 @@ class World:
         p.setTimeStep(1.0 / self.hz)
         self.apply_physics()
         self._kinds = {}
+        self._extents = {}
         self.camera_hidden_ids = []
         self.steps = 0
         self.ground_id = self._make_ground()
@@ -175,6 +177,7 @@ class World:
             if b not in self._keep_bodies:
                 p.removeBody(b)
         self._kinds = {}
+        self._extents = {}
         self.camera_hidden_ids = [self.robot.body, *self.effector.bodies()]
         self.steps = 0
         body = self.robot.body
@@ -201,20 +204,30 @@ class World:
         p.changeDynamics(body, -1, lateralFriction=1.0)
         return body
 
-    def add_body(self, body_id: int, kind: str = "rigid") -> int:
+    def add_body(self, body_id: int, kind: str = "rigid", extent=None) -> int:
         """Register ``body_id`` as ``kind`` ("rigid", "fixed" or "deformable"); returns it.
 
         Only rigid bodies can be picked by the suction and are waited on by :meth:`settle`.
+        ``extent``: the body's full extents (sx, sy, sz) in m in its own frame
+        (``etn.sim.objects.extent`` of its parts), reported by :meth:`extent`.
         """
         if kind not in KINDS:
             raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
         self._kinds[int(body_id)] = kind
+        if extent is not None:
+            self._extents[int(body_id)] = tuple(float(e) for e in extent)
         return int(body_id)
+
+    def extent(self, body_id: int) -> tuple[float, float, float] | None:
+        """Full extents (sx, sy, sz) in m of a body's bounding box in its own frame, as given to
+        :meth:`add_body` (every ``make_body`` body has one), else ``None``."""
+        return self._extents.get(int(body_id))
 
     def forget_body(self, body_id: int) -> None:
         """Stop treating ``body_id`` as a scene object (a part of the robot or its tool: not
         waited on by :meth:`settle`, not picked, not reported); unknown ids are ignored."""
         self._kinds.pop(int(body_id), None)
+        self._extents.pop(int(body_id), None)
 
     def kind(self, body_id: int) -> str | None:
         """The registered kind of ``body_id``, or ``None`` if it is not registered."""

@@ -14,6 +14,8 @@ from etn.tasks.base import Goal, Task, compose
 
 class AlignBoxCorner(Task):
     name = "align-box-corner"
+    #: ground-truth state (etn.state): the box; the corner marker
+    state_slots = (("objects", 1), ("fixtures", 1))
     max_steps = 3
     #: The box's (x, y, z) size is drawn uniformly between these (m).
     SIZE_LOW, SIZE_HIGH = (0.05, 0.05, 0.01), (0.15, 0.15, 0.06)

@@ -45,6 +45,8 @@ OBJECT_COLORS = ("purple", "blue", "green", "yellow", "red")
 
 class AssemblingKits(Task):
     name = "assembling-kits"
+    #: ground-truth state (etn.state): the objects by slot; the board, then the silhouettes by slot
+    state_slots = (("objects", len(SLOTS)), ("fixtures", 1 + len(SLOTS)))
     max_steps = 10
 
     def reset(self, world, rng):

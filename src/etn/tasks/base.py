@@ -24,6 +24,7 @@ import numpy as np
 from scipy import ndimage
 
 from etn import geometry
+from etn import state as gt_state
 from etn.sim.objects import Box, Cylinder
 from etn.sim.primitives import pick_place
 
@@ -175,6 +176,9 @@ class Task:
     #: goal-conditioned tasks show the desired arrangement as a goal image instead of marks
     #: in the scene: their ``reset`` fills ``goal_arrangement`` and the env renders it
     goal_conditioned = False
+    #: The ground-truth state's layout (``etn.state``): (role, slots) pairs in order, the most
+    #: bodies of each role any episode has (the roles of :meth:`state_bodies`); None: no layout.
+    state_slots: tuple[tuple[str, int], ...] | None = None
 
     def __init__(self):
         self.goals: list[Goal] = []
@@ -186,6 +190,7 @@ class Task:
         #: goal-conditioned tasks: (body, planar pose (x, y, yaw) of its frame, height of its
         #: frame above the table or None for where it rests now) of the goal arrangement
         self.goal_arrangement: list[tuple[int, np.ndarray, float | None]] = []
+        self._state_bodies: dict[str, list[int]] | None = None
 
     # ---------------------------------------------------------------- scene
     def reset(self, world, rng: np.random.Generator) -> None:
@@ -197,6 +202,7 @@ class Task:
         self._occupied = np.zeros(geometry.HEIGHTMAP_SHAPE, dtype=bool)
         self.rng = rng  # the scene's generator, kept for what the task adds later (after_step)
         self.goal_arrangement = []
+        self._state_bodies = None
 
     def after_step(self, world) -> bool:
         """Called by the environment after every action, once the scene has settled and
@@ -252,6 +258,60 @@ class Task:
         if pose is None:
             raise RuntimeError(f"{self.name}: no free space left for the {what}")
         return pose
+
+    # ---------------------------------------------------------------- ground-truth state
+    @classmethod
+    def state_size(cls) -> int:
+        """Slots S of the task's ground-truth state (0 without a ``state_slots`` layout)."""
+        return sum(int(n) for _, n in cls.state_slots or ())
+
+    def state_bodies(self, world) -> dict[str, list[int]]:
+        """The bodies of each role of the ground-truth state, in slot order.
+
+        By default: ``"objects"``, the goal objects in the order of the goals (each once);
+        ``"fixtures"``, the fixed bodies (fixtures, targets and markers) in creation order;
+        ``"others"``, the remaining movable bodies (distractors) in creation order. Called
+        once per episode, on the first :meth:`state` after ``reset``; tasks may override it.
+        """
+        objects = list(dict.fromkeys(obj for goal in self.goals for obj in goal.objects))
+        taken = set(objects)
+        return {"objects": objects,
+                "fixtures": [b for b in sorted(world.fixed_ids) if b not in taken],
+                "others": [b for b in sorted(world.rigid_ids) if b not in taken]}
+
+    def state(self, world) -> np.ndarray | None:
+        """The ground-truth state (``etn.state``: (S, 8) float32, slots by ``state_slots``),
+        or None for a task without a layout.
+
+        Raises:
+            RuntimeError: a role has more bodies than its slots, or bodies of a role the
+                layout does not list (the task's ``state_slots`` is wrong).
+        """
+        if self.state_slots is None:
+            return None
+        if self._state_bodies is None:
+            self._state_bodies = self.state_bodies(world)
+        declared = dict(self.state_slots)
+        extra = [role for role, bodies in self._state_bodies.items() if bodies and role not in declared]
+        if extra:
+            raise RuntimeError(f"{self.name}: bodies of role(s) {extra} have no slots in its state layout "
+                               f"{self.state_slots}")
+        rows = []
+        for role, n in self.state_slots:
+            bodies = self._state_bodies.get(role, [])
+            if len(bodies) > n:
+                raise RuntimeError(f"{self.name}: {len(bodies)} {role} bodies, but its state layout has {n} slots")
+            block = gt_state.empty_state(n)
+            for k, body in enumerate(bodies):
+                x, y, yaw = planar_pose(world, body)
+                size = world.extent(body)
+                if size is None:
+                    raise RuntimeError(f"{self.name}: body {body} ({role}) has no recorded extent "
+                                       "(register it with world.add_body(..., extent=...))")
+                if geometry.in_workspace((x, y)):
+                    block[k] = gt_state.state_row(x, y, yaw, size)
+            rows.append(block)
+        return np.concatenate(rows) if rows else gt_state.empty_state(0)
 
     # ---------------------------------------------------------------- reward
     def goal_score(self, world, goal: Goal) -> float:

@@ -10,6 +10,8 @@ from etn.tasks.base import Goal, Task
 
 class BlockInsertion(Task):
     name = "block-insertion"
+    #: ground-truth state (etn.state): the L block; its fixture
+    state_slots = (("objects", 1), ("fixtures", 1))
     max_steps = 3
 
     def reset(self, world, rng):

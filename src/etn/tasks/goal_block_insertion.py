@@ -15,6 +15,8 @@ from etn.tasks.base import Goal, Task
 
 class GoalBlockInsertion(Task):
     name = "goal-block-insertion"
+    #: ground-truth state (etn.state): the block (its goal pose is in the goal image)
+    state_slots = (("objects", 1),)
     max_steps = 3
     goal_conditioned = True
 

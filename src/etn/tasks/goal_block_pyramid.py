@@ -20,6 +20,8 @@ BASE = shapes.STAND_SIZE[:2]
 
 class GoalBlockPyramid(Task):
     name = "goal-block-pyramid"
+    #: ground-truth state (etn.state): the blocks (the goal is in the goal image)
+    state_slots = (("objects", 6),)
     max_steps = 12
     goal_conditioned = True
 

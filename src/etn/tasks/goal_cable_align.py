@@ -17,6 +17,8 @@ from etn.tasks.manipulating_rope import ManipulatingRope
 
 class GoalCableAlign(ManipulatingRope):
     name = "goal-cable-align"
+    #: ground-truth state (etn.state): the beads (the goal is in the goal image)
+    state_slots = (("objects", shapes.ROPE_BEADS),)
     max_steps = 20
     goal_conditioned = True
 

@@ -17,6 +17,8 @@ COLORS = ("red", "green", "blue", "yellow")
 
 class GoalFourBlocks(Task):
     name = "goal-four-blocks"
+    #: ground-truth state (etn.state): the blocks (the goal is in the goal image)
+    state_slots = (("objects", 4),)
     max_steps = 8
     goal_conditioned = True
 

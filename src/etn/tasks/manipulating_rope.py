@@ -22,6 +22,8 @@ from etn.tasks.base import Goal, Task, compose, planar_pose
 
 class ManipulatingRope(Task):
     name = "manipulating-rope"
+    #: ground-truth state (etn.state): the beads in rope order; the outline
+    state_slots = (("objects", shapes.ROPE_BEADS), ("fixtures", 1))
     max_steps = 20
     #: Ravens drags the rope: lifted 2 cm only, slowly (``etn.sim.drag``).
     primitive = staticmethod(pick_drag)

@@ -60,6 +60,8 @@ def container_parts(dx: float, dy: float) -> list[Box]:
 
 class PackingBoxes(Task):
     name = "packing-boxes"
+    #: ground-truth state (etn.state): the boxes (at most 5 x 5 cells of the partition); the container
+    state_slots = (("objects", 25), ("fixtures", 1))
     max_steps = 20
 
     def reset(self, world, rng):

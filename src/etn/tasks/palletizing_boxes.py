@@ -79,6 +79,8 @@ def stack_slots(end_gap: float = GAP, side_gap: float = GAP) -> list[np.ndarray]
 
 class PalletizingBoxes(Task):
     name = "palletizing-boxes"
+    #: ground-truth state (etn.state): the boxes (absent until spawned); the pallet
+    state_slots = (("objects", 18), ("fixtures", 1))
     max_steps = 30
 
     def reset(self, world, rng):

@@ -17,6 +17,8 @@ PALETTE = ("blue", "red", "green", "orange", "yellow", "purple", "pink", "cyan",
 
 class PlaceRedInGreen(Task):
     name = "place-red-in-green"
+    #: ground-truth state (etn.state): red blocks; green bowls; distractors
+    state_slots = (("objects", 3), ("fixtures", 3), ("others", N_DISTRACTORS))
     max_steps = 10
 
     def reset(self, world, rng):

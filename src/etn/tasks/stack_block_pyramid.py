@@ -19,6 +19,8 @@ ROWS = (((0, -0.05), (0, 0), (0, 0.05)), ((0, -0.025), (0, 0.025)), ((0, 0),))
 
 class StackBlockPyramid(Task):
     name = "stack-block-pyramid"
+    #: ground-truth state (etn.state): the blocks in COLORS order; the stand's 3 tiles
+    state_slots = (("objects", 6), ("fixtures", 3))
     max_steps = 12
 
     def reset(self, world, rng):

@@ -92,11 +92,13 @@ def make_cube(world, x: float, y: float, yaw: float, collision_shape: int, visua
     p.changeDynamics(body, -1, lateralFriction=CUBE_FRICTION, spinningFriction=0.001,
                      activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING)
     p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_SLEEP)
-    return world.add_body(body, "rigid")
+    return world.add_body(body, "rigid", extent=(CUBE_SIZE,) * 3)
 
 
 class SweepingPiles(Task):
     name = "sweeping-piles"
+    #: ground-truth state (etn.state): the cubes; the zone
+    state_slots = (("objects", N_CUBES), ("fixtures", 1))
     max_steps = 20
     effector = "spatula"
     primitive = staticmethod(push)

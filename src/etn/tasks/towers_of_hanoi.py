@@ -30,6 +30,8 @@ def hanoi_moves(n: int, source: int = 0, spare: int = 1, target: int = 2) -> lis
 
 class TowersOfHanoi(Task):
     name = "towers-of-hanoi"
+    #: ground-truth state (etn.state): the disks, smallest first; the stand's tiles
+    state_slots = (("objects", 3), ("fixtures", 3))
     max_steps = 14
 
     def reset(self, world, rng):
