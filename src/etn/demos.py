@@ -161,7 +161,8 @@ def _frame(obs) -> tuple[list, float]:
 def run_episode(env: DemoEnv, seed: int) -> dict[str, Any]:
     """Run the oracle on ``seed``; return the episode's arrays and facts (nothing is written).
 
-    Returns a dict with ``color`` (T+1, H, W, 3), ``depth`` (T+1, H, W), ``pick``/``place``
+    Returns a dict with ``color`` (T+1, H, W, 3), ``depth`` (T+1, H, W), ``state`` (T+1, S, 8) from
+    ``info["state"]`` (``etn.state``; None when the env reports none), ``pick``/``place``
     (T, 3), ``rewards`` (T,), ``total_reward``, ``n_steps``, ``terminated``, ``truncated``,
     ``oracle_gave_up``, ``max_steps``, ``bounds``, ``pixel_size``, ``renderer``, and
     ``reset_s``/``steps_s`` (wall-clock seconds of the reset and of all steps with the oracle).
@@ -174,9 +175,10 @@ def run_episode(env: DemoEnv, seed: int) -> dict[str, Any]:
     seed = int(seed)
     t0 = time.perf_counter()
     np.random.seed(seed)  # as Ravens: the scene and the oracle draw from the global RNG
-    obs, _info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed)
     t1 = time.perf_counter()
     colors, depths, picks, places, rewards = [], [], [], [], []
+    states = []  # the ground-truth state (etn.state) of each observation, where the env reports it
     terminated = truncated = gave_up = False
     for _ in range(max_steps):
         action = env.oracle_action()
@@ -185,15 +187,17 @@ def run_episode(env: DemoEnv, seed: int) -> dict[str, Any]:
             break
         colors.append(np.array(obs["color"], dtype=np.uint8, copy=True))
         depths.append(np.array(obs["depth"], dtype=np.float32, copy=True))
+        states.append((info or {}).get("state"))
         picks.append(np.asarray(action["pick"], dtype=np.float64).reshape(3))
         places.append(np.asarray(action["place"], dtype=np.float64).reshape(3))
-        obs, reward, terminated, truncated, _info = env.step(action)
+        obs, reward, terminated, truncated, info = env.step(action)
         rewards.append(float(reward))
         if terminated or truncated:
             break
     t2 = time.perf_counter()
     colors.append(np.array(obs["color"], dtype=np.uint8, copy=True))
     depths.append(np.array(obs["depth"], dtype=np.float32, copy=True))
+    states.append((info or {}).get("state"))
     rewards_arr = np.asarray(rewards, dtype=np.float32)
     bounds, pixel_size = _frame(obs)
     goal = obs.get("goal") if isinstance(obs, dict) else None  # goal-conditioned tasks: fixed per episode
@@ -203,6 +207,7 @@ def run_episode(env: DemoEnv, seed: int) -> dict[str, Any]:
         "goal_depth": None if goal is None else np.array(goal["depth"], dtype=np.float32, copy=True),
         "color": np.stack(colors),
         "depth": np.stack(depths),
+        "state": np.stack(states).astype(np.float32) if all(st is not None for st in states) else None,
         "pick": np.asarray(picks, dtype=np.float64).reshape(-1, 3),
         "place": np.asarray(places, dtype=np.float64).reshape(-1, 3),
         "rewards": rewards_arr,
@@ -224,7 +229,7 @@ def _to_episode(result: dict, task: str, split: str) -> Episode:
     return Episode(
         color=result["color"], depth=result["depth"], pick=result["pick"], place=result["place"],
         rewards=result["rewards"], seed=result["seed"], task=task, split=split, bounds=result["bounds"],
-        goal_color=result.get("goal_color"), goal_depth=result.get("goal_depth"),
+        goal_color=result.get("goal_color"), goal_depth=result.get("goal_depth"), state=result.get("state"),
         pixel_size=result["pixel_size"], renderer=result["renderer"], etn_version=etn_version(),
         extra={"max_steps": result["max_steps"], "terminated": result["terminated"],
                "truncated": result["truncated"], "oracle_gave_up": result["oracle_gave_up"],
@@ -255,7 +260,7 @@ def _worker_episode(seed: int) -> dict:
     except Exception as err:  # re-raised in the main process with the seed and traceback
         return {"seed": seed, "error": f"{type(err).__name__}: {err}", "traceback": traceback.format_exc()}
     if result["total_reward"] <= SUCCESS_THRESHOLD:  # failures need not travel back with images
-        result = {k: v for k, v in result.items() if k not in ("color", "depth")}
+        result = {k: v for k, v in result.items() if k not in ("color", "depth", "state")}
     return result
 
 

@@ -9,7 +9,7 @@ import pytest
 
 from etn.config import TrainConfig
 from etn.data.dataset import DemoDataset
-from etn.data.episodes import EpisodeDir, load_episode, save_episode
+from etn.data.episodes import FORMAT_VERSION, EpisodeDir, load_episode, save_episode
 from etn.train import train
 
 
@@ -25,7 +25,7 @@ def goal_demos(tmp_path_factory):
 def test_episodes_keep_the_goal_image_and_older_files_still_load(goal_demos, tmp_path):
     ep = EpisodeDir(goal_demos)[0]
     assert ep.has_goal and ep.goal_color.shape == (320, 160, 3) and ep.goal_depth.dtype == np.float32
-    assert "goal" in ep.obs(0) and ep.format_version == 2
+    assert "goal" in ep.obs(0) and ep.format_version == FORMAT_VERSION
     # a version-1 file (no goal arrays) reads as before
     old = load_episode(next(goal_demos.glob("*.npz")))
     old.goal_color = old.goal_depth = None

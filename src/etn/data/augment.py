@@ -9,6 +9,11 @@ Frames: images are (C, H, W) with rows along world y and columns along world x
 (see ``etn.geometry``). A rotation by ``phi`` counter-clockwise *as displayed*
 (``torch.rot90`` sense) is a world rotation by ``-phi``; world yaws therefore
 change by ``-phi``.
+
+The same transform moves world points (``SE2Transform.apply_to_world``: the rigid motion of
+the table that the image warp shows) and the ground-truth state (``transform_state``: every
+present object's position and yaw; sizes and the ``present`` column unchanged), so a GT-state
+sample stays consistent with its actions and with its warped images.
 """
 
 from __future__ import annotations
@@ -54,6 +59,15 @@ class SE2Transform:
         x2, y2 = m @ np.array([x, y])
         r2, c2 = -y2 + self.pivot[0] + self.shift[0], x2 + self.pivot[1] + self.shift[1]
         return r2 - 0.5, c2 - 0.5
+
+    def apply_to_world(self, xy, bounds, pixel_size: float) -> tuple[float, float]:
+        """Transform a world (x, y) point (m) on the grid of ``bounds`` / ``pixel_size``: the point
+        that lands where the warped image shows it (continuous, not snapped to a cell)."""
+        x0, y0 = float(bounds[0][0]), float(bounds[1][0])
+        u = (float(xy[1]) - y0) / pixel_size - 0.5  # continuous cell index (centre at +0.5)
+        v = (float(xy[0]) - x0) / pixel_size - 0.5
+        u2, v2 = self.apply_to_pixel((u, v))
+        return x0 + (v2 + 0.5) * pixel_size, y0 + (u2 + 0.5) * pixel_size
 
     def warp(self, image: torch.Tensor, mode: str = "nearest") -> torch.Tensor:
         """Warp a (C, H, W) or (B, C, H, W) image; cells from outside become 0."""
@@ -111,3 +125,19 @@ def random_transform(
         if ok:
             return t
     return SE2Transform(phi=0.0, pivot=pivot, shift=(0.0, 0.0))
+
+
+def transform_state(state: np.ndarray, t: SE2Transform, bounds, pixel_size: float) -> np.ndarray:
+    """The ground-truth state (``etn.state``, (S, 8)) after the table moved by ``t``: each present
+    row's (x, y) by ``t.apply_to_world`` and its yaw by ``t.world_yaw``; absent rows stay zero."""
+    from etn import state as gt
+
+    out = np.array(state, dtype=np.float32, copy=True)
+    c, s = math.cos(t.world_yaw), math.sin(t.world_yaw)
+    for row in out:
+        if row[gt.PRESENT] != 1:
+            continue
+        row[gt.X], row[gt.Y] = t.apply_to_world((row[gt.X], row[gt.Y]), bounds, pixel_size)
+        cos_yaw, sin_yaw = float(row[gt.COS]), float(row[gt.SIN])
+        row[gt.COS], row[gt.SIN] = c * cos_yaw - s * sin_yaw, s * cos_yaw + c * sin_yaw
+    return out

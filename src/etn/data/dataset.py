@@ -9,7 +9,15 @@ A batch is a dict of tensors:
 
 * ``color`` uint8 (B, H, W, 3) and ``depth`` float32 (B, H, W): the heightmaps;
 * ``pick_uv`` / ``place_uv`` int64 (B, 2): (row, col) cells of the pick and place;
-* ``pick_theta`` / ``place_theta`` float32 (B,): world yaws in radians.
+* ``pick_xy`` / ``place_xy`` float32 (B, 2): their world (x, y) in metres (not snapped to a cell);
+* ``pick_theta`` / ``place_theta`` float32 (B,): world yaws in radians;
+* ``state`` float32 (B, S, 8), when every used episode stores it (``has_state``): the
+  ground-truth state (``etn.state``) of the observation;
+* ``goal_color`` / ``goal_depth``, for goal-conditioned datasets: the episode's goal image.
+
+Augmentation (``etn.data.augment``) applies one random SE(2) motion of the table to the
+whole sample: the images (and the goal image) are warped, and the pick and place poses and
+the ground-truth state's objects (positions and yaws) are moved by the same transform.
 """
 
 from __future__ import annotations
@@ -20,7 +28,7 @@ import numpy as np
 import torch
 
 from etn import geometry
-from etn.data.augment import random_transform
+from etn.data.augment import random_transform, transform_state
 from etn.data.episodes import SIMULATOR_SOURCE, EpisodeDir, source_of
 
 
@@ -41,7 +49,7 @@ class DemoDataset:
         if n > len(episodes):
             raise ValueError(f"{path} holds {len(episodes)} episodes, but {n} were requested")
         colors, depths, picks, places = [], [], [], []
-        goal_colors, goal_depths, owners = [], [], []
+        goal_colors, goal_depths, owners, states = [], [], [], []
         self.metadata = None
         sources = set()
         for i in range(n):
@@ -54,6 +62,7 @@ class DemoDataset:
             picks.append(ep.pick)
             places.append(ep.place)
             owners.append(np.full(steps, i))
+            states.append(ep.state[:steps] if ep.has_state else None)
             if ep.has_goal:
                 goal_colors.append(ep.goal_color)
                 goal_depths.append(ep.goal_depth)
@@ -64,6 +73,14 @@ class DemoDataset:
         self.has_goal = bool(goal_colors)
         self.goal_color = torch.from_numpy(np.stack(goal_colors)) if goal_colors else None  # (E, H, W, 3)
         self.goal_depth = torch.from_numpy(np.stack(goal_depths).astype(np.float32)) if goal_colors else None
+        #: the ground-truth state of every sample, when all used episodes store it (else None)
+        self.has_state = all(st is not None for st in states)
+        #: how many of the used episodes lack a stored state (GT-state training names it)
+        self.episodes_without_state = sum(st is None for st in states)
+        if self.has_state and len({st.shape[1] for st in states}) > 1:
+            raise ValueError(f"{path}: the episodes' ground-truth states have different slot counts "
+                             f"{sorted({st.shape[1] for st in states})} (made by different etn versions?)")
+        self.state = np.concatenate(states).astype(np.float32) if self.has_state else None  # (N, S, 8)
         self._episode_of = np.concatenate(owners)
         self.n_episodes = n
         self.sources = sorted(sources)
@@ -90,7 +107,9 @@ class DemoDataset:
             e = int(self._episode_of[index])
             goal = (self.goal_color[e], self.goal_depth[e])
         pick_uv, place_uv = self._pixel(self.pick[index][:2]), self._pixel(self.place[index][:2])
+        pick_xy, place_xy = tuple(self.pick[index][:2]), tuple(self.place[index][:2])
         pick_theta, place_theta = float(self.pick[index][2]), float(self.place[index][2])
+        state = None if self.state is None else self.state[index]
         if self.augment:
             h, w = depth.shape
             t = random_transform((h, w), [pick_uv, place_uv], rng)
@@ -105,14 +124,21 @@ class DemoDataset:
                 goal = (image[4:7].round().clamp(0, 255).to(torch.uint8).permute(1, 2, 0), image[7])
             pick_uv = tuple(int(round(c)) for c in t.apply_to_pixel(pick_uv))
             place_uv = tuple(int(round(c)) for c in t.apply_to_pixel(place_uv))
+            pick_xy = t.apply_to_world(pick_xy, self.bounds, self.pixel_size)
+            place_xy = t.apply_to_world(place_xy, self.bounds, self.pixel_size)
+            if state is not None:
+                state = transform_state(state, t, self.bounds, self.pixel_size)
             pick_theta = geometry.wrap_angle(pick_theta + t.world_yaw)
             place_theta = geometry.wrap_angle(place_theta + t.world_yaw)
         return {
             "color": color,
             "depth": depth,
             **({} if goal is None else {"goal_color": goal[0], "goal_depth": goal[1]}),
+            **({} if state is None else {"state": torch.from_numpy(np.array(state, dtype=np.float32))}),
             "pick_uv": torch.tensor(pick_uv, dtype=torch.long),
             "place_uv": torch.tensor(place_uv, dtype=torch.long),
+            "pick_xy": torch.tensor(pick_xy, dtype=torch.float32),
+            "place_xy": torch.tensor(place_xy, dtype=torch.float32),
             "pick_theta": torch.tensor(pick_theta, dtype=torch.float32),
             "place_theta": torch.tensor(place_theta, dtype=torch.float32),
         }

@@ -37,6 +37,10 @@ seed       int64 ()                 the seed passed to ``reset`` (imported episo
 meta       str ()                   JSON object, see below
 goal_color uint8 (320, 160, 3)      goal-conditioned tasks only: the goal image o_g
 goal_depth float32 (320, 160)       (fixed for the episode; format version 2)
+state      float32 (N, S, 8)        optional (format version 3): the ground-truth
+                                    state (``etn.state``) at every observation, what
+                                    the GT-state agents train on; ``etn demos`` stores
+                                    it for every task with a state layout
 =========  =======================  ==============================================
 
 N is T + 1 when the final observation (after the last action) was recorded, as in
@@ -53,7 +57,8 @@ elsewhere often lack it; ``Episode.has_final_obs``). Training uses observations
 ``EpisodeWriter``'s ``source`` (``"imported"`` by default) for everything else.
 
 Observation ``t`` in an :class:`Episode` (``ep.obs(t)``) is the same dict the
-environment returns: ``{"color", "depth", "pixel_size", "bounds"}``; action
+environment returns: ``{"color", "depth", "pixel_size", "bounds"}`` (with ``goal`` and
+``state`` when stored, as the policies take them); action
 ``t`` (``ep.action(t)``) is ``{"pick": (x, y, theta), "place": (x, y, theta)}``.
 docs/DATA.md describes the format for people bringing their own demonstrations.
 """
@@ -88,12 +93,15 @@ __all__ = [
     "source_of",
 ]
 
-#: Bumped whenever the file layout changes (2: optional goal images); older versions still read.
-FORMAT_VERSION = 2
-READABLE_VERSIONS = (1, 2)
-#: Arrays every episode file holds; goal-conditioned episodes also hold ``GOAL_KEYS``.
+#: Bumped whenever the file layout changes (2: optional goal images, 3: optional ground-truth
+#: states); older versions still read.
+FORMAT_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
+#: Arrays every episode file holds; goal-conditioned episodes also hold ``GOAL_KEYS``, and
+#: episodes with ground-truth states ``STATE_KEY``.
 KEYS = frozenset({"color", "depth", "pick", "place", "rewards", "seed", "meta"})
 GOAL_KEYS = frozenset({"goal_color", "goal_depth"})
+STATE_KEY = "state"
 #: Keys ``meta`` must hold.
 META_KEYS = ("format_version", "task", "split", "seed", "bounds", "pixel_size", "renderer",
              "etn_version", "total_reward", "n_steps")
@@ -186,12 +194,15 @@ class Episode:
     extra: dict = dataclasses.field(default_factory=dict)
     goal_color: np.ndarray | None = None  # uint8 (H, W, 3), goal-conditioned tasks only
     goal_depth: np.ndarray | None = None  # float32 (H, W)
+    state: np.ndarray | None = None  # float32 (N, S, 8), the ground-truth state (etn.state) per observation
 
     def __post_init__(self) -> None:
         self.color = np.asarray(self.color)
         if self.goal_color is not None:
             self.goal_color, self.goal_depth = np.asarray(self.goal_color), np.asarray(self.goal_depth)
         self.depth = np.asarray(self.depth)
+        if self.state is not None:
+            self.state = np.asarray(self.state)
         self.pick = np.asarray(self.pick, dtype=np.float64).reshape(-1, 3)
         self.place = np.asarray(self.place, dtype=np.float64).reshape(-1, 3)
         self.rewards = np.asarray(self.rewards, dtype=np.float32).reshape(-1)
@@ -227,11 +238,19 @@ class Episode:
         """True for goal-conditioned episodes (a goal image is stored)."""
         return self.goal_color is not None
 
+    @property
+    def has_state(self) -> bool:
+        """True when the ground-truth state of every observation is stored (format 3)."""
+        return self.state is not None
+
     def obs(self, t: int) -> dict:
-        """Observation ``t`` (0..n_obs-1) as the environment returns it (with ``goal`` if stored)."""
+        """Observation ``t`` (0..n_obs-1) as a policy takes it: the environment's observation,
+        with ``goal`` (the goal image) and ``state`` (the ground-truth state) when stored."""
         obs = {"color": self.color[t], "depth": self.depth[t], "pixel_size": self.pixel_size, "bounds": self.bounds}
         if self.has_goal:
             obs["goal"] = {"color": self.goal_color, "depth": self.goal_depth}
+        if self.has_state:
+            obs["state"] = self.state[t]
         return obs
 
     def action(self, t: int) -> dict:
@@ -288,6 +307,13 @@ class Episode:
             if self.goal_depth.dtype != np.float32 or self.goal_depth.shape != (h, w):
                 problems.append(f"goal_depth must be float32 ({h}, {w}), got {self.goal_depth.dtype} "
                                 f"{self.goal_depth.shape}")
+        if self.state is not None:
+            from etn.state import N_FEATURES
+
+            if (self.state.dtype != np.float32 or self.state.ndim != 3 or self.state.shape[2] != N_FEATURES
+                    or self.state.shape[0] != self.n_obs):
+                problems.append(f"state must be float32 ({self.n_obs}, S, {N_FEATURES}) (one per observation), "
+                                f"got {self.state.dtype} {self.state.shape}")
         if problems:
             raise ValueError("invalid episode: " + "; ".join(problems))
 
@@ -316,6 +342,7 @@ def save_episode(path: os.PathLike | str, ep: Episode) -> Path:
         "meta": np.asarray(json.dumps(ep.meta(), sort_keys=True)),
         **({} if not ep.has_goal else {"goal_color": np.ascontiguousarray(ep.goal_color, dtype=np.uint8),
                                        "goal_depth": np.ascontiguousarray(ep.goal_depth, dtype=np.float32)}),
+        **({} if not ep.has_state else {STATE_KEY: np.ascontiguousarray(ep.state, dtype=np.float32)}),
     })
     return path
 
@@ -336,9 +363,9 @@ def _open_npz(path: Path):
 
 def _read_meta(path: Path, npz) -> dict:
     keys = set(npz.files)
-    if keys not in (KEYS, KEYS | GOAL_KEYS):
+    if keys - {STATE_KEY} not in (KEYS, KEYS | GOAL_KEYS):
         missing = sorted(KEYS - keys) or sorted(GOAL_KEYS - keys)  # a goal image needs both arrays
-        unexpected = sorted(keys - KEYS - GOAL_KEYS)
+        unexpected = sorted(keys - KEYS - GOAL_KEYS - {STATE_KEY})
         raise DatasetError(path, f"not an etn episode file: missing arrays {missing}, unexpected {unexpected}")
     try:
         meta = json.loads(str(npz["meta"][()]))
@@ -377,6 +404,7 @@ def load_episode(path: os.PathLike | str) -> Episode:
         meta = _read_meta(path, npz)
         arrays = {k: npz[k] for k in ("color", "depth", "pick", "place", "rewards", "seed")}
         goal = {k: npz[k] for k in GOAL_KEYS} if GOAL_KEYS <= set(npz.files) else {}
+        state = npz[STATE_KEY] if STATE_KEY in npz.files else None
     except DatasetError:
         raise
     except Exception as err:  # CRC errors, truncated members, zlib errors ...
@@ -391,7 +419,7 @@ def load_episode(path: os.PathLike | str) -> Episode:
             bounds=np.asarray(meta["bounds"], dtype=np.float64), pixel_size=meta["pixel_size"],
             renderer=meta["renderer"], etn_version=meta["etn_version"],
             format_version=meta["format_version"], extra=extra,
-            goal_color=goal.get("goal_color"), goal_depth=goal.get("goal_depth"),
+            goal_color=goal.get("goal_color"), goal_depth=goal.get("goal_depth"), state=state,
         )
         ep.validate()
     except (ValueError, TypeError) as err:
