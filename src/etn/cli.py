@@ -55,7 +55,11 @@ def demos(
     split: str = typer.Option("train", help="train (even seeds) or test (odd seeds)"),
     episodes: int = typer.Option(10, min=1, help="number of successful episodes to store"),
     out: Path = typer.Option(..., help="dataset folder (created; re-running resumes)"),
-    workers: int = typer.Option(1, min=1, help="worker processes"),
+    workers: int = typer.Option(1, min=1, help="worker processes (with --ray: Ray actors)"),
+    ray: Optional[str] = typer.Option(None, "--ray", metavar="ADDRESS",
+                                      help="run the episodes as Ray actors: 'local' starts Ray here, else a "
+                                           "cluster address (auto, HOST:6379, ray://HOST:10001); the files are "
+                                           "those of a local run; needs Ray, the optional 'ray' extra"),
 ) -> None:
     """Generate oracle demonstrations and store one lossless file per episode."""
     from etn.demos import generate
@@ -63,7 +67,7 @@ def demos(
     if split not in ("train", "test"):
         _fail(f"--split must be 'train' or 'test', got {split!r}")
     try:
-        result = generate(task, split, episodes, out, workers=workers)
+        result = generate(task, split, episodes, out, workers=workers, ray=ray)
     except ValueError as err:
         _fail(str(err))
     _emit(command="demos", task=task, split=split, **result)

@@ -30,11 +30,20 @@ Several workers
 run seeds ahead of time; the main process takes the results in seed order and
 is the only writer. A seed's episode depends only on the seed, so the files are
 the same with any K.
+
+On Ray
+------
+``ray="local"`` or a cluster address (``etn.cluster``) runs the episodes in ``workers``
+Ray actors instead (one CPU each, each its own environment, wherever Ray places them).
+Their results come back to this process, which writes them in seed order as above, so a
+dataset made on a cluster is the same as one made here; only this machine needs the
+output folder.
 """
 
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import importlib
 import json
@@ -307,6 +316,46 @@ class _Pool:
         self.pool.join()
 
 
+class _EpisodeWorker:
+    """A Ray actor's body: one environment, episodes by seed (as ``_InProcess``)."""
+
+    def __init__(self, task, split, factory):
+        import torch
+
+        torch.set_num_threads(1)
+        self.runner = _InProcess(task, split, factory)
+
+    def run(self, seed):
+        return self.runner.result(seed)
+
+
+class _RayActors:
+    """``workers`` Ray actors (``_EpisodeWorker``, one CPU each); seeds go round-robin."""
+
+    def __init__(self, ray, task, split, factory, workers):
+        self.ray = ray
+        remote = ray.remote(num_cpus=1)(_EpisodeWorker)
+        self.actors = [remote.remote(task, split, factory) for _ in range(workers)]
+        self.submitted = 0
+
+    def submit(self, seed):
+        actor = self.actors[self.submitted % len(self.actors)]
+        self.submitted += 1
+        return seed, actor.run.remote(seed)
+
+    def result(self, handle):
+        seed, ref = handle
+        try:
+            return self.ray.get(ref)
+        except self.ray.exceptions.RayError as err:  # the actor died (killed, out of memory, a lost node)
+            first = (str(err).strip().splitlines() or [""])[0]
+            return {"seed": seed, "error": f"{type(err).__name__}: {first}", "traceback": str(err)}
+
+    def close(self):
+        for actor in self.actors:
+            self.ray.kill(actor)
+
+
 # --------------------------------------------------------------------------- ledger
 def read_ledger(out: os.PathLike | str) -> dict | None:
     """The generator's ledger of a dataset folder, or ``None`` if there is none."""
@@ -444,8 +493,29 @@ def _run_seeds(folder: _Folder, runner, episodes: int, lookahead: int, summary: 
                                f"{seed}); is the task or its oracle broken?")
 
 
+@contextlib.contextmanager
+def _runner(task, split, factory, workers, ray_address):
+    """The episode runner: this process, a local pool, or Ray actors; closed after."""
+    if ray_address is not None:
+        from etn import cluster
+
+        with cluster.connected(ray_address) as ray:
+            runner = _RayActors(ray, task, split, factory, workers)
+            try:
+                yield runner
+            finally:
+                runner.close()
+        return
+    runner = _InProcess(task, split, factory) if workers == 1 else _Pool(task, split, factory, workers)
+    try:
+        yield runner
+    finally:
+        runner.close()
+
+
 def generate(task: str, split: str, episodes: int, out: os.PathLike | str, workers: int = 1,
-             progress: bool = True, env_factory: str | Callable = DEFAULT_ENV_FACTORY) -> dict:
+             progress: bool = True, env_factory: str | Callable = DEFAULT_ENV_FACTORY,
+             ray: str | None = None) -> dict:
     """Fill ``out`` with ``episodes`` successful oracle episodes of ``task`` on ``split`` seeds.
 
     Resumable: episodes already in ``out`` count, and seeds already tried (stored
@@ -461,6 +531,8 @@ def generate(task: str, split: str, episodes: int, out: os.PathLike | str, worke
         progress: show a tqdm bar (rate and ETA) on stderr.
         env_factory: ``"module:callable"`` (or a picklable callable) making a :class:`DemoEnv`
             from ``(task, split)``; the default builds ``etn.env.EtnEnv(task, split=split)``.
+        ray: ``None`` (local processes), or ``"local"`` / a cluster address: the episodes
+            run in ``workers`` Ray actors (module docstring, "On Ray").
 
     Returns:
         A flat summary dict (no task/split keys; the caller has them), e.g.
@@ -497,12 +569,9 @@ def generate(task: str, split: str, episodes: int, out: os.PathLike | str, worke
             bar = tqdm(total=episodes, initial=folder.n_stored, unit="demo", desc=f"{task} {split}",
                        dynamic_ncols=True, smoothing=0.1)
         try:
-            runner = _InProcess(task, split, env_factory) if workers == 1 else _Pool(task, split, env_factory, workers)
-            gen_start = time.perf_counter()
-            try:
-                _run_seeds(folder, runner, episodes, 1 if workers == 1 else 2 * workers, summary, bar)
-            finally:
-                runner.close()
+            with _runner(task, split, env_factory, workers, ray) as runner:
+                gen_start = time.perf_counter()
+                _run_seeds(folder, runner, episodes, 1 if workers == 1 and ray is None else 2 * workers, summary, bar)
         finally:
             if bar is not None:
                 bar.close()

@@ -69,3 +69,36 @@ def test_without_ray_the_option_says_how_to_install_it(tmp_path, monkeypatch, ca
     assert exit_.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and 'pip install -e ".[ray]"' in err[0], err
+
+
+def test_demos_on_ray_are_the_files_of_a_local_run(local_ray, tmp_path):
+    """``etn demos --ray``: 2 Ray actors play the seeds, this process writes them in seed order; the
+    episodes (images, actions, rewards, metadata) are those of a local single-process run."""
+    from etn.data.episodes import EpisodeDir
+
+    here, there = tmp_path / "local", tmp_path / "ray"
+    assert main_ok(["demos", "block-insertion", "--episodes", "3", "--out", str(here)])
+    line = main_ok(["demos", "block-insertion", "--episodes", "3", "--out", str(there), "--workers", "2",
+                    "--ray", "local"])
+    assert " new=3 " in line and " workers=2" in line
+    a, b = EpisodeDir(here), EpisodeDir(there)
+    assert a.seeds() == b.seeds() == [0, 2, 4]
+    assert [p.name for p in a.paths()] == [p.name for p in b.paths()]
+    for x, y in zip(a, b):
+        for key in ("color", "depth", "pick", "place", "rewards"):
+            assert (getattr(x, key) == getattr(y, key)).all(), (x.seed, key)
+        assert x.meta() == y.meta()
+    assert (here / "ledger.json").read_text() == (there / "ledger.json").read_text()
+
+
+def main_ok(argv) -> str:
+    """Run the etn command; its last stdout line (the summary), asserting exit status 0."""
+    import contextlib
+    import io
+
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer), pytest.raises(SystemExit) as exit_:
+        main(argv)
+    out = buffer.getvalue().strip().splitlines()
+    assert exit_.value.code == 0, out
+    return out[-1]

@@ -19,7 +19,7 @@ system); on one machine any folder does.
   (running: submitted to Ray and not finished; waiting: for their demonstrations).
 * At the end the table is printed from the run folders.
 
-Ray is an optional extra: ``pip install -e ".[ray]"`` (see ``RAY_VERSION``).
+Ray is reached through ``etn.cluster`` (an optional extra: ``pip install -e ".[ray]"``).
 """
 
 from __future__ import annotations
@@ -29,10 +29,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from etn.bench import learn
+from etn.cluster import connected
 from etn.config import TrainConfig
 
-#: The Ray release etn is tested with (pyproject's ``ray`` extra pins it).
-RAY_VERSION = "2.60.0"
 #: Attempts per Ray task: the first run and one retry.
 ATTEMPTS = 2
 
@@ -51,16 +50,6 @@ class GridFailure:
     def line(self) -> str:
         return (f"{self.task}/{self.agent}/{self.demos} demos failed {self.attempts} times "
                 f"({self.out}): {self.error}")
-
-
-def import_ray():
-    """The ``ray`` module, or a ``RuntimeError`` saying how to install it."""
-    try:
-        import ray
-    except ImportError:
-        raise RuntimeError(f'--ray needs Ray, an optional extra: pip install -e ".[ray]" '
-                           f'(or pip install "ray=={RAY_VERSION}")') from None
-    return ray
 
 
 # --------------------------------------------------------------------------- the tasks (run in Ray workers)
@@ -114,22 +103,11 @@ def run(
     ``num_cpus`` caps a local instance's CPUs (default: all). ``echo`` prints the progress
     lines. The cells are returned in the grid's order, read from the run folders.
     """
-    ray = import_ray()
     root = str(Path(root).resolve())
     configs = [dataclasses.replace(c, data=str(Path(c.data).resolve()), out=str(Path(c.out).resolve()))
                for c in configs]
-    started = False
-    if not ray.is_initialized():
-        if address == "local":
-            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False, logging_level="warning")
-        else:
-            ray.init(address=address, log_to_driver=False, logging_level="warning")
-        started = True
-    try:
+    with connected(address, num_cpus) as ray:
         failures = _drive(ray, configs, test_episodes, root, workers, echo)
-    finally:
-        if started:
-            ray.shutdown()
     cells = [c for c in (learn.finished_cell(config, test_episodes) for config in configs) if c is not None]
     if cells:
         learn.print_table(cells)
