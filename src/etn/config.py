@@ -24,8 +24,9 @@ COSINE_FLOOR = 0.01
 class TrainConfig:
     """Everything that defines a training run.
 
-    ``gripper`` is filled from the task (its end effector) when the run starts,
-    so a saved run can rebuild its networks without the simulator.
+    ``gripper`` (the task's end effector) and ``state_slots`` (its ground-truth state's size, for
+    the GT-state agents) are filled from the task when the run starts, so a saved run can
+    rebuild its networks without the simulator.
     """
 
     task: str
@@ -51,6 +52,9 @@ class TrainConfig:
     #: with its own simulator and one torch thread); an execution setting, not part of the run
     eval_workers: int = 1
     gripper: bool = False
+    #: slots of the task's ground-truth state (``etn.state``) for the GT-state agents, filled
+    #: from the task when the run starts (like ``gripper``); 0 for the agents that see images
+    state_slots: int = 0
     version: int = field(default=1)
 
     #: fields that may differ when a run is resumed (they do not change the model or data)

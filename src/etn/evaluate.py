@@ -33,14 +33,16 @@ def odd_seeds(episodes: int, start: int = 1) -> list[int]:
 def run_episode(policy, env, seed: int, frames: list | None = None) -> tuple[float, int]:
     """Play test seed ``seed`` with ``policy`` in ``env``: (total reward, motion failures).
 
-    The colour heightmap of every observation is appended to ``frames`` if it is a list.
+    The policy gets each observation with the env's ground-truth state ``info["state"]`` as
+    ``obs["state"]`` where the task reports one (the GT-state policies read it, the others
+    ignore it). The colour heightmap of every observation is appended to ``frames`` if it is a list.
     """
     obs, info = env.reset(seed=seed)
     total, failures = 0.0, 0
     for _ in range(env.max_steps):
         if frames is not None:
             frames.append(obs["color"].copy())
-        action = policy.act(obs)
+        action = policy.act(obs if "state" not in info else {**obs, "state": info["state"]})
         obs, reward, terminated, truncated, info = env.step(action)
         total += float(reward)
         if info.get("failure"):

@@ -3,6 +3,12 @@
 ``load_policy(path)`` rebuilds a trained agent from a run folder (or one
 checkpoint file) without importing the simulator, so a real robot can call
 ``policy.act(obs)`` with heightmaps made from its own depth camera.
+
+What ``obs`` must hold depends on what the agent reads (``BaseAgent.inputs``): the heightmap
+(``color``, ``depth``, ``pixel_size``, ``bounds``; ``validate_observation``), plus the goal image
+``obs["goal"]`` for goal-conditioned agents (``validate_goal``), or, for the GT-state agents,
+only the ground-truth state ``obs["state"]`` (``etn.state``; ``validate_state``), which the
+evaluation loop takes from the environment's ``info["state"]``.
 """
 
 from __future__ import annotations
@@ -15,12 +21,12 @@ import numpy as np
 import torch
 
 from etn import geometry
+from etn import state as gt_state
 from etn.agents.registry import build_agent
 from etn.checkpoint import CheckpointError, latest_valid_checkpoint, list_checkpoints, load_checkpoint, read_metadata
 from etn.config import TrainConfig, resolve_device
 from etn.io import warn
 from etn.run import best_step
-from etn.models.preprocess import preprocess, preprocess_stacked
 
 
 #: Plausible heights: owned by ``etn.geometry`` (kept here by name for callers of this module).
@@ -80,6 +86,16 @@ def validate_goal(obs, bounds=geometry.BOUNDS) -> dict:
     return goal
 
 
+def validate_state(obs, n_slots: int) -> np.ndarray:
+    """The ground-truth state ``obs["state"]`` (``etn.state``: float32 (n_slots, 8)) of a GT-state
+    policy's observation, checked; ValueError naming the problem otherwise."""
+    if not isinstance(obs, dict) or "state" not in obs:
+        raise ValueError(f"this policy sees the ground-truth state, not images: the observation needs "
+                         f"obs['state'], a ({n_slots}, {gt_state.N_FEATURES}) array ({', '.join(gt_state.FEATURES)}; "
+                         "etn.state), as the environment reports it in info['state']")
+    return gt_state.check_state(obs["state"], n_slots, "observation 'state'")
+
+
 class Policy:
     """A trained agent wrapped for deployment: ``act(obs) -> {"pick": (x, y, theta), "place": ...}``."""
 
@@ -91,17 +107,15 @@ class Policy:
         self.step = step
 
     def plan(self, obs: dict) -> dict:
-        """Like ``act`` but also returns pixel labels and the logit maps (for drawing)."""
-        validate_observation(obs, self.coder.pixel_size, bounds=self.coder.bounds)
-        color, depth = np.asarray(obs["color"]), np.asarray(obs["depth"], dtype=np.float32)
-        if self.agent.goal_conditioned:
-            goal = validate_goal(obs, self.coder.bounds)
-            x = preprocess_stacked(color, depth, goal["color"], goal["depth"]).to(self.device)
-        else:  # a goal image given to a policy trained without goals is ignored
-            x = preprocess(color, depth).to(self.device)
-        out = self.agent.act(x)
-        out["action"] = self.coder.decode(out["pick_uv"], out["pick_bin"], out["place_uv"], out["place_bin"])
-        return out
+        """Like ``act`` but also returns pixel labels and the agent's maps (``BaseAgent.plan``)."""
+        if self.agent.inputs == "state":  # images, if given, are ignored
+            obs = {"state": validate_state(obs, self.agent.n_slots)}
+        else:
+            validate_observation(obs, self.coder.pixel_size, bounds=self.coder.bounds)
+            if self.agent.goal_conditioned:
+                validate_goal(obs, self.coder.bounds)
+            # a goal image given to a policy trained without goals is ignored, and so is a state
+        return self.agent.plan(self.agent.observation_input(obs, self.device), self.coder)
 
     def act(self, obs: dict) -> dict:
         """Pick and place poses (x, y, theta) in world metres and radians."""

@@ -2,8 +2,10 @@
 
 Read top to bottom: set up (config, data, agent, optimiser), resume from the
 last checkpoint if the run folder has one, then loop over SGD steps. Each step
-draws a batch of augmented samples, computes the pick / angle / place
-cross-entropies and takes an Adam step. Every ``save_every`` steps a checkpoint
+draws a batch of augmented samples, turns it into the agent's inputs and labels
+(``BaseAgent.training_batch``: images or the ground-truth state), computes the agent's
+loss (the pick / angle / place cross-entropies for the Transporter family) and takes an
+Adam step. Every ``save_every`` steps a checkpoint
 is written atomically; every ``eval_every`` steps the policy is rolled out on
 seeds and the score is logged, so the learning curve is recorded. Those are
 *validation* seeds (odd seeds from ``eval_seed_start``), so choosing the best
@@ -23,13 +25,12 @@ import torch
 from tqdm import tqdm
 
 from etn import distributed
-from etn.agents.registry import build_agent
+from etn.agents.registry import build_agent, inputs_of
 from etn.checkpoint import checkpoint_name, latest_valid_checkpoint, load_checkpoint, save_checkpoint
 from etn.config import TrainConfig, resolve_device
 from etn.data.dataset import DemoDataset
 from etn.io import clean_temp_files, folder_lock, warn
 from etn.run import append_metrics, config_path, tensorboard_writer, truncate_metrics
-from etn.models.preprocess import preprocess, preprocess_stacked
 
 
 def warn_if_validation_elsewhere(dataset: DemoDataset, config: TrainConfig) -> bool:
@@ -66,6 +67,21 @@ def _check_goal(dataset, agent, config, goal_task: bool) -> None:
                          "(equivariant-goal-stack, transporter-goal-stack, transporter-goal-split)")
 
 
+def _check_state(dataset, agent, config) -> None:
+    """A GT-state agent needs the task's state layout and demos that store the state in it."""
+    if agent.inputs != "state":
+        return
+    if not dataset.has_state:
+        raise ValueError(f"{config.data}: {dataset.episodes_without_state} of the {dataset.n_episodes} episodes store no "
+                         f"ground-truth state, which agent {config.agent!r} trains on; regenerate the demonstrations "
+                         f"with this etn (etn demos {config.task} --out NEW_FOLDER)")
+    slots = dataset.state.shape[1]
+    if slots != config.state_slots:
+        raise ValueError(f"{config.data}: its ground-truth states have {slots} slots, {config.task}'s layout has "
+                         f"{config.state_slots}; regenerate the demonstrations with this etn (etn demos "
+                         f"{config.task} --out NEW_FOLDER)")
+
+
 def train(config: TrainConfig, progress: bool = True) -> dict:
     """Train (or resume) the run described by ``config``; returns a summary dict.
 
@@ -94,6 +110,11 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
         raise ValueError(f"{config.data} holds {dataset.metadata.get('task')} demos, not {config.task}")
     if ranks.main:
         warn_if_validation_elsewhere(dataset, config)
+    if inputs_of(config.agent) == "state":
+        if not task.state_slots:
+            raise ValueError(f"{config.task} has no ground-truth state layout (Task.state_slots), which agent "
+                             f"{config.agent!r} needs")
+        config.state_slots = task.state_size()
     config_file = config_path(out)
     if config_file.exists():
         saved = TrainConfig.load(config_file)
@@ -107,6 +128,7 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     agent, coder = build_agent(config)
     _check_workspace(dataset, coder, config)
     _check_goal(dataset, agent, config, bool(task.goal_conditioned))
+    _check_state(dataset, agent, config)
     agent.to(device)
     optimizer = torch.optim.Adam(agent.parameters(), lr=config.lr)
 
@@ -154,12 +176,8 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress, r
     t0 = time.perf_counter()
     for step in range(start + 1, config.steps + 1):
         batch = dataset.batch(config.batch_size, rng, part=(ranks.rank, ranks.world))
-        if agent.goal_conditioned:
-            obs = preprocess_stacked(batch["color"], batch["depth"], batch["goal_color"], batch["goal_depth"], device)
-        else:
-            obs = preprocess(batch["color"], batch["depth"]).to(device)
-        labels = coder.labels(batch, device)
-        loss, metrics = loss_of(obs, labels)
+        inputs, labels = agent.training_batch(batch, coder, device)
+        loss, metrics = loss_of(inputs, labels)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         for group in optimizer.param_groups:

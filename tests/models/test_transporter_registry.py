@@ -16,6 +16,10 @@ def _one_thread(one_thread):
 def test_every_agent_builds_with_its_roles():
     for name in agent_names():
         spec = AGENTS[name]
+        if spec.kind != "pick-place":  # the other baselines (tests/train/test_baselines.py)
+            with pytest.raises(ValueError, match="not a pick/place network combination"):
+                build_networks(name, "lite")
+            continue
         models = build_networks(name, "lite")
         assert set(models) == ({"pick", "place", "pick_angle"} if spec.gripper and spec.pick == "equivariant"
                                else {"pick", "place"}), name

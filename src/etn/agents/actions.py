@@ -11,6 +11,11 @@ Labels (what the networks are trained on):
 World yaws are counter-clockwise about +z; the heightmap is a mirror image of
 the world (rows along +y), so an image angle is minus the world yaw
 (``geometry.image_angle``). The object turns by ``place.theta - pick.theta``.
+
+Pose vectors (the regression agents: Conv-MLP, GT-State MLP): a pose (x, y, theta) is the
+4-vector ``((x - cx) / POSE_SCALE, (y - cy) / POSE_SCALE, cos theta, sin theta)``, (cx, cy)
+the workspace's centre; an action is its pick's and its place's, 8 numbers
+(``pose_targets``, ``action_from_vector``).
 """
 
 from __future__ import annotations
@@ -21,6 +26,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from etn import geometry
+
+#: Metres per unit of a pose vector's position (the workspace's half width in x).
+POSE_SCALE = 0.25
+#: Numbers of a pose vector, and of an action's (pick, then place).
+POSE_DIM = 4
+ACTION_DIM = 2 * POSE_DIM
 
 
 @dataclass(frozen=True)
@@ -82,6 +93,40 @@ class ActionCoder:
 
     def world_xy(self, uv) -> tuple[float, float]:
         return geometry.pixel_to_world(uv, np.asarray(self.bounds), self.pixel_size)
+
+    # -- pose vectors (regression agents) ---------------------------------
+    @property
+    def center(self) -> tuple[float, float]:
+        """World (x, y) of the workspace's centre, the origin of the pose vectors."""
+        b = np.asarray(self.bounds, dtype=np.float64)
+        return float(b[0].mean()), float(b[1].mean())
+
+    def pose_targets(self, batch: dict, device: str = "cpu"):
+        """(B, 8) float32 pose vectors of a dataset batch's pick and place (``pick_xy``,
+        ``pick_theta``, ``place_xy``, ``place_theta``, after augmentation)."""
+        import torch
+
+        c = torch.tensor(self.center, dtype=torch.float32)
+        parts = []
+        for key in ("pick", "place"):
+            xy = (batch[f"{key}_xy"].float() - c) / POSE_SCALE
+            theta = batch[f"{key}_theta"].float()
+            parts += [xy, torch.cos(theta)[:, None], torch.sin(theta)[:, None]]
+        return torch.cat(parts, dim=1).to(device)
+
+    def pose_from_vector(self, v) -> tuple[float, float, float]:
+        """World (x, y, theta) of a pose vector (4 numbers); x, y clipped into the workspace."""
+        v = np.asarray(v, dtype=np.float64).reshape(POSE_DIM)
+        b = np.asarray(self.bounds, dtype=np.float64)
+        cx, cy = self.center
+        x = float(np.clip(cx + POSE_SCALE * v[0], b[0, 0], b[0, 1] - 1e-6))
+        y = float(np.clip(cy + POSE_SCALE * v[1], b[1, 0], b[1, 1] - 1e-6))
+        return x, y, geometry.wrap_angle(float(np.arctan2(v[3], v[2])))
+
+    def action_from_vector(self, v) -> dict:
+        """An action vector (8 numbers: pick's pose vector, then place's) -> world action."""
+        v = np.asarray(v, dtype=np.float64).reshape(ACTION_DIM)
+        return {"pick": self.pose_from_vector(v[:POSE_DIM]), "place": self.pose_from_vector(v[POSE_DIM:])}
 
     def decode(self, pick_uv, pick_bin, place_uv, place_bin) -> dict:
         """Network argmaxes -> ``{"pick": (x, y, theta), "place": (x, y, theta)}``."""

@@ -1,4 +1,27 @@
-"""An agent: a pick network, an optional pick-angle network and a place network.
+"""Agents: what training and the policy ask of every agent (``BaseAgent``), and the
+pick/place agent of the Transporter family (``Agent``).
+
+``BaseAgent`` is the one interface of ``etn.train``, ``etn.policy`` and ``etn.evaluate``:
+
+* ``inputs``: what the agent reads, ``"image"`` (the RGB-D heightmap through
+  ``etn.models.preprocess``), ``"goal"`` (o_t || o_g, ``preprocess_stacked``) or ``"state"``
+  (the ground-truth state of ``etn.state``, ``obs["state"]``);
+* ``training_batch(batch, coder, device) -> (x, labels)``: the network input and the labels of
+  a dataset batch (``etn.data.dataset``), after augmentation;
+* ``loss(x, labels) -> (loss, metrics)``: the scalar training loss and detached metrics
+  (``"loss"``: the total; ``"loss/<term>"``: its terms);
+* ``observation_input(obs, device) -> x``: one observation, already checked by
+  ``etn.policy.Policy``, as a batch of one;
+* ``plan(x, coder) -> dict``: the decision on that batch of one: ``action``
+  (``{"pick": (x, y, theta), "place": ...}``, world metres / radians), ``pick_uv`` /
+  ``place_uv`` (the cells of its pick and place), ``place_bin`` (None for agents that
+  regress the yaw), and the agent's maps where it has them (``pick_logits`` (H, W) or
+  (A, H, W), ``place_logits`` (R, H, W), for ``etn show --policy``).
+
+The other agents (``etn.agents.form2fit``, ``etn.agents.regression``) are ``BaseAgent`` s too;
+``etn.agents.registry`` builds each kind.
+
+``Agent``: a pick network, an optional pick-angle network and a place network.
 
 The pick network maps the observation (B, 4, H, W) either to pick logits
 (B, H, W) (suction, or the equivariant gripper whose angle comes from a
@@ -14,20 +37,59 @@ pick angle, then place cell and rotation.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from etn.models.preprocess import preprocess, preprocess_stacked
 
-class Agent(nn.Module):
-    def __init__(self, pick: nn.Module, place: nn.Module, angle: nn.Module | None = None,
-                 goal_conditioned: bool = False):
+#: What an agent reads (``BaseAgent.inputs``).
+INPUTS = ("image", "goal", "state")
+
+
+class BaseAgent(nn.Module):
+    """The interface every agent offers to training and to the policy (see the module docstring).
+
+    The image input is provided here (``inputs`` "image" or "goal"); subclasses implement
+    ``loss`` and ``plan`` and, for other inputs, ``training_batch`` and ``observation_input``.
+    """
+
+    def __init__(self, inputs: str = "image"):
         super().__init__()
-        self.pick = pick
-        self.place = place
-        self.angle = angle
-        #: the networks take o_t || o_g (8 channels, ``preprocess_stacked``) instead of o_t
-        self.goal_conditioned = bool(goal_conditioned)
+        if inputs not in INPUTS:
+            raise ValueError(f"agent inputs must be one of {INPUTS}, got {inputs!r}")
+        self.inputs = inputs
+
+    @property
+    def goal_conditioned(self) -> bool:
+        """True when the agent takes o_t || o_g (8 channels, ``preprocess_stacked``) instead of o_t."""
+        return self.inputs == "goal"
+
+    # -- inputs ------------------------------------------------------------------
+    def batch_images(self, batch: dict, device) -> torch.Tensor:
+        """The preprocessed images of a dataset batch: (B, 4, H, W), or (B, 8, H, W) = o_t || o_g."""
+        if self.goal_conditioned:
+            return preprocess_stacked(batch["color"], batch["depth"], batch["goal_color"], batch["goal_depth"], device)
+        return preprocess(batch["color"], batch["depth"]).to(device)
+
+    def training_batch(self, batch: dict, coder, device) -> tuple:
+        """(network input, labels) of a dataset batch: ``batch_images`` and ``coder.labels``."""
+        return self.batch_images(batch, device), coder.labels(batch, device)
+
+    def observation_input(self, obs: dict, device) -> torch.Tensor:
+        """One checked observation as the network input, a batch of one (B = 1)."""
+        color, depth = np.asarray(obs["color"]), np.asarray(obs["depth"], dtype=np.float32)
+        if self.goal_conditioned:
+            goal = obs["goal"]
+            return preprocess_stacked(color, depth, goal["color"], goal["depth"]).to(device)
+        return preprocess(color, depth).to(device)
+
+    def loss(self, x, labels: dict) -> tuple[torch.Tensor, dict]:
+        raise NotImplementedError
+
+    def plan(self, x, coder) -> dict:
+        raise NotImplementedError
 
     # -- state for checkpoints (skip derived e2cnn tensors where the nets allow it) --
     def learnable_state_dict(self) -> dict[str, torch.Tensor]:
@@ -48,6 +110,18 @@ class Agent(nn.Module):
         unknown = [k for k in state if k.split(".", 1)[0] not in dict(self.named_children())]
         if unknown:
             raise RuntimeError(f"unexpected keys in state: {unknown[:5]}")
+
+
+class Agent(BaseAgent):
+    """The Transporter family's agent: pick (and pick-angle) and place networks, pixel-wise
+    cross-entropies, argmax decisions (the module docstring has the roles)."""
+
+    def __init__(self, pick: nn.Module, place: nn.Module, angle: nn.Module | None = None,
+                 goal_conditioned: bool = False):
+        super().__init__("goal" if goal_conditioned else "image")
+        self.pick = pick
+        self.place = place
+        self.angle = angle
 
     @property
     def pick_has_angles(self) -> bool:
@@ -122,6 +196,12 @@ class Agent(nn.Module):
             "pick_logits": pick_map,
             "place_logits": place_logits,
         }
+
+    def plan(self, x: torch.Tensor, coder) -> dict:
+        """``act`` on a batch of one, with its world ``action`` (``coder.decode``)."""
+        out = self.act(x)
+        out["action"] = coder.decode(out["pick_uv"], out["pick_bin"], out["place_uv"], out["place_bin"])
+        return out
 
 
 def _finite(logits: torch.Tensor, name: str) -> torch.Tensor:

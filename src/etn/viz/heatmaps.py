@@ -47,7 +47,11 @@ def render_policy(policy, color: np.ndarray, depth: np.ndarray, demo: tuple | No
 
     coder = policy.coder
     obs = {"color": color, "depth": depth, "pixel_size": coder.pixel_size, "bounds": np.asarray(coder.bounds)}
+    if policy.agent.inputs == "state":
+        raise ValueError("a GT-state policy sees object poses, not images: it has no pick and place maps to draw")
     plan = policy.plan(obs)
+    if "pick_logits" not in plan:
+        raise ValueError("this policy regresses its poses (Conv-MLP): it has no pick and place maps to draw")
     action = plan["action"]
     pick_map = _log_probs(plan["pick_logits"])
     place_map = _log_probs(plan["place_logits"])
