@@ -8,6 +8,7 @@ import numpy as np
 
 from etn import geometry
 from etn.sim.camera import render
+from etn.sim.objects import Cylinder
 from etn.sim.world import World
 from etn.tasks.base import compose, inverse, planar_pose
 
@@ -73,3 +74,27 @@ def run_virtual_oracle(world, task, seed, max_steps=None) -> float:
 
 def yaw_deg(d):
     return math.radians(d)
+
+
+def inside(parts, pts) -> np.ndarray:
+    """Which of the points ``pts`` (N, 2) lie in some part (Box or Cylinder) of ``parts``."""
+    hit = np.zeros(len(pts), dtype=bool)
+    for p in parts:
+        d = pts - np.asarray(p.offset[:2])
+        if isinstance(p, Cylinder):
+            hit |= np.hypot(d[:, 0], d[:, 1]) <= p.radius
+            continue
+        c, s = math.cos(p.yaw), math.sin(p.yaw)
+        lx, ly = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
+        hit |= (np.abs(lx) <= p.half_extents[0]) & (np.abs(ly) <= p.half_extents[1])
+    return hit
+
+
+def self_overlap(parts, angle: float, samples: int = 161) -> float:
+    """IoU of a shape's outline with itself turned by ``angle``, on a ``samples`` x ``samples``
+    grid over +-5 cm."""
+    g = np.linspace(-0.05, 0.05, samples)
+    pts = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    c, s = math.cos(-angle), math.sin(-angle)
+    a, b = inside(parts, pts), inside(parts, pts @ np.array([[c, s], [-s, c]]))
+    return (a & b).sum() / (a | b).sum()

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from tasks_helpers import build, scene_world
+from tasks_helpers import build, inside, scene_world, self_overlap
 
 from etn import geometry
 from etn.sim import kit_shapes, shapes
@@ -56,30 +56,10 @@ def world():
     w.close()
 
 
-def _inside(parts, pts) -> np.ndarray:
-    """Which of the points ``pts`` (N, 2) lie in some Box of ``parts``."""
-    hit = np.zeros(len(pts), dtype=bool)
-    for p in parts:
-        d = pts - np.asarray(p.offset[:2])
-        c, s = math.cos(p.yaw), math.sin(p.yaw)
-        lx, ly = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
-        hit |= (np.abs(lx) <= p.half_extents[0]) & (np.abs(ly) <= p.half_extents[1])
-    return hit
-
-
-def _overlap(parts, angle: float) -> float:
-    """IoU of a shape's outline with itself turned by ``angle``."""
-    g = np.linspace(-0.05, 0.05, 201)
-    pts = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
-    c, s = math.cos(-angle), math.sin(-angle)
-    a, b = _inside(parts, pts), _inside(parts, pts @ np.array([[c, s], [-s, c]]))
-    return (a & b).sum() / (a | b).sum()
-
-
 def _polar(parts, radius: float, degrees: float, centre=(0.0, 0.0)) -> bool:
     a = math.radians(degrees)
     pt = np.array([[centre[0] + radius * math.cos(a), centre[1] + radius * math.sin(a)]])
-    return bool(_inside(parts, pt)[0])
+    return bool(inside(parts, pt)[0])
 
 
 # ------------------------------------------------------------------ the 20 shapes
@@ -106,16 +86,16 @@ def test_bounds_helper():
 def test_shapes_map_onto_themselves_by_their_symmetry():
     for name, parts, symmetry in kit_shapes.SHAPES:
         if symmetry == 0:  # round
-            assert min(_overlap(parts, a) for a in np.linspace(0.1, 3.0, 7)) > 0.93, name
+            assert min(self_overlap(parts, a, samples=201) for a in np.linspace(0.1, 3.0, 7)) > 0.93, name
         elif name == "triangle":  # Ravens declares its isosceles 6 x 6 cm triangle 2 pi / 3 symmetric
-            assert _overlap(parts, symmetry) < 0.8
+            assert self_overlap(parts, symmetry, samples=201) < 0.8
             mirrored = [Box(p.half_extents, (-p.offset[0], p.offset[1], 0.0), -p.yaw) for p in parts]
             g = np.linspace(-0.05, 0.05, 201)
             pts = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
-            assert (_inside(parts, pts) == _inside(mirrored, pts)).mean() > 0.999  # symmetric about x = 0
+            assert (inside(parts, pts) == inside(mirrored, pts)).mean() > 0.999  # symmetric about x = 0
         else:
-            assert _overlap(parts, symmetry) > 0.97, name
-            assert _overlap(parts, symmetry / 2) < 0.93, name
+            assert self_overlap(parts, symmetry, samples=201) > 0.97, name
+            assert self_overlap(parts, symmetry / 2, samples=201) < 0.93, name
 
 
 def test_shape_details():
@@ -124,7 +104,7 @@ def test_shape_details():
     def top_width(parts, y):  # width of the outline along the row at height y above its bottom
         x0, x1, y0, _ = kit_shapes.bounds(parts)
         xs = np.linspace(x0, x1, 2001)
-        return np.count_nonzero(_inside(parts, np.stack([xs, np.full_like(xs, y0 + y)], -1))) * (x1 - x0) / 2000
+        return np.count_nonzero(inside(parts, np.stack([xs, np.full_like(xs, y0 + y)], -1))) * (x1 - x0) / 2000
 
     tri = shape["triangle"]
     assert 0.056 < top_width(tri, 0.0585) <= 0.06  # the 6 cm base at +y
@@ -153,7 +133,7 @@ def test_shape_details():
         parts = shape[letter]  # strokes about 1.2 cm wide: 1 cm-plus inside spots to pick at
         g = np.linspace(-0.04, 0.04, 321)
         pts = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
-        filled = _inside(parts, pts).mean() * 0.08 ** 2
+        filled = inside(parts, pts).mean() * 0.08 ** 2
         x0, x1, y0, y1 = kit_shapes.bounds(parts)
         assert 0.3 < filled / ((x1 - x0) * (y1 - y0)) < 0.75, letter
 

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from tasks_helpers import build, scene_world, teleport
+from tasks_helpers import build, inside, scene_world, self_overlap, teleport
 
 from etn.demos import make_demo_env, run_episode
 from etn.env import EtnEnv
@@ -81,28 +81,6 @@ def test_hanoi_disk_slides_down_a_peg(world):
 
 
 # ------------------------------------------------------------------ assembling-kits
-def _inside(parts, pts) -> np.ndarray:
-    hit = np.zeros(len(pts), dtype=bool)
-    for p in parts:
-        d = pts - np.asarray(p.offset[:2])
-        if isinstance(p, Cylinder):
-            hit |= np.hypot(d[:, 0], d[:, 1]) <= p.radius
-            continue
-        c, s = math.cos(p.yaw), math.sin(p.yaw)
-        lx, ly = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
-        hit |= (np.abs(lx) <= p.half_extents[0]) & (np.abs(ly) <= p.half_extents[1])
-    return hit
-
-
-def _overlap(parts, angle: float) -> float:
-    """IoU of a shape's outline with itself turned by ``angle``."""
-    g = np.linspace(-0.05, 0.05, 161)
-    pts = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
-    c, s = math.cos(-angle), math.sin(-angle)
-    a, b = _inside(parts, pts), _inside(parts, pts @ np.array([[c, s], [-s, c]]))
-    return (a & b).sum() / (a | b).sum()
-
-
 def test_kit_shapes_symmetries_sizes_and_centres():
     assert len(kit_shapes.SHAPES) == 20
     assert kit_shapes.SPLITS == {"train": tuple(range(14)), "test": tuple(range(14, 20))}
@@ -114,11 +92,11 @@ def test_kit_shapes_symmetries_sizes_and_centres():
         assert np.allclose(com, 0.0, atol=1e-9), name
         assert all(isinstance(p, (Box, Cylinder)) and p.offset[2] == 0 for p in parts)
         if symmetry == 0:  # round: any turn maps it onto itself
-            assert min(_overlap(parts, a) for a in np.linspace(0.1, 3.0, 7)) > 0.93, name
+            assert min(self_overlap(parts, a) for a in np.linspace(0.1, 3.0, 7)) > 0.93, name
         elif name != "triangle":  # (Ravens declares its isosceles triangle 2 pi / 3 symmetric: test_ravens_kits.py)
             # turning by the symmetry maps it onto itself, a smaller turn does not
-            assert _overlap(parts, symmetry) > 0.97, name
-            assert _overlap(parts, symmetry / 2) < 0.93, name
+            assert self_overlap(parts, symmetry) > 0.97, name
+            assert self_overlap(parts, symmetry / 2) < 0.93, name
 
 
 def test_kit_split_shapes_by_mode(world):

@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from etn.sim.objects import Box, Cylinder
+from etn.sim.objects import Box, Cylinder, part_corners
 
 #: Extrusion height of every shape (m); Ravens: 20 OBJ units x scale 0.001.
 HEIGHT = 0.02
@@ -345,19 +345,9 @@ def shape(index: int) -> tuple[str, list, float]:
     return SHAPES[index]
 
 
-def _part_corners(p) -> np.ndarray:
-    x, y, _ = p.offset
-    if isinstance(p, Cylinder):
-        return np.array([[x - p.radius, y - p.radius], [x + p.radius, y + p.radius]])
-    c, s = math.cos(p.yaw), math.sin(p.yaw)
-    hx, hy = p.half_extents[0], p.half_extents[1]
-    local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
-    return local @ np.array([[c, s], [-s, c]]) + np.array([x, y])
-
-
 def bounds(parts) -> tuple[float, float, float, float]:
     """Axis-aligned bounding box ``(x_min, x_max, y_min, y_max)`` of the parts at yaw 0 (m)."""
-    pts = np.concatenate([_part_corners(p) for p in parts])
+    pts = np.concatenate([part_corners(p) for p in parts])
     return float(pts[:, 0].min()), float(pts[:, 0].max()), float(pts[:, 1].min()), float(pts[:, 1].max())
 
 

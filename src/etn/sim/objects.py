@@ -81,6 +81,17 @@ def extent(parts) -> tuple[float, float, float]:
     return tuple(float(v) for v in hi - lo)
 
 
+def part_corners(part) -> np.ndarray:
+    """(4, 2) xy corners of a part's footprint in the body frame (a Cylinder: its bounding square)."""
+    if isinstance(part, Cylinder):
+        hx = hy = part.radius
+    else:
+        hx, hy = part.half_extents[0], part.half_extents[1]
+    c, s = np.cos(part.yaw), np.sin(part.yaw)
+    local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+    return local @ np.array([[c, s], [-s, c]]) + np.asarray(part.offset[:2])
+
+
 def _shape_args(p, parts) -> dict:
     """Keyword arguments shared by createCollisionShapeArray and createVisualShapeArray."""
     args = dict(shapeTypes=[], halfExtents=[], radii=[], lengths=[],

@@ -25,7 +25,7 @@ from scipy import ndimage
 
 from etn import geometry
 from etn import state as gt_state
-from etn.sim.objects import Box, Cylinder
+from etn.sim.objects import Box, Cylinder, part_corners
 from etn.sim.primitives import pick_place
 
 #: Ravens' default tolerances: 1 cm in xy, 15 degrees in yaw.
@@ -122,20 +122,9 @@ class Goal:
 
 
 # ------------------------------------------------------------------ footprints
-def _corners(part) -> np.ndarray:
-    """xy corners (or a bounding square for cylinders) of a part in the body frame."""
-    if isinstance(part, Cylinder):
-        hx = hy = part.radius
-    else:
-        hx, hy = part.half_extents[0], part.half_extents[1]
-    c, s = math.cos(part.yaw), math.sin(part.yaw)
-    local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
-    return local @ np.array([[c, s], [-s, c]]) + np.asarray(part.offset[:2])
-
-
 def footprint_radius(parts) -> float:
     """Distance from the body origin to the farthest point of its parts' footprint."""
-    return float(max(np.linalg.norm(_corners(p), axis=1).max() for p in parts))
+    return float(max(np.linalg.norm(part_corners(p), axis=1).max() for p in parts))
 
 
 def as_parts(footprint) -> list:
