@@ -173,9 +173,10 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress, r
     bar = tqdm(total=config.steps, initial=start, disable=not progress, desc="train", unit="step", dynamic_ncols=True)
     agent.train()
     last_loss = float("nan")
+    images = agent.inputs != "state"  # the GT-state agents never look at the (costly to warp) images
     t0 = time.perf_counter()
     for step in range(start + 1, config.steps + 1):
-        batch = dataset.batch(config.batch_size, rng, part=(ranks.rank, ranks.world))
+        batch = dataset.batch(config.batch_size, rng, part=(ranks.rank, ranks.world), images=images)
         inputs, labels = agent.training_batch(batch, coder, device)
         loss, metrics = loss_of(inputs, labels)
         optimizer.zero_grad(set_to_none=True)

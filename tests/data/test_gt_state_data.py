@@ -93,6 +93,18 @@ def test_augmentation_moves_state_and_actions_together(bi_demo):
     assert turned >= 3
 
 
+def test_a_batch_without_images_draws_the_same_poses_and_states(bi_demo):
+    """``images=False`` (the GT-state agents' batches) skips the warp, nothing else: the same
+    generator gives the same transforms, poses and states as a batch with images."""
+    data = DemoDataset(bi_demo, 1, augment=True)
+    full = data.batch(4, np.random.default_rng(7))
+    bare = data.batch(4, np.random.default_rng(7), images=False)
+    assert "color" in full and "depth" in full and "color" not in bare and "depth" not in bare
+    assert set(full) - set(bare) == {"color", "depth"}
+    for key in bare:
+        np.testing.assert_array_equal(bare[key].numpy(), full[key].numpy(), err_msg=key)
+
+
 def test_transform_state_turns_present_rows_only():
     state = np.stack([gt.state_row(0.5, 0.1, 0.2, (0.05, 0.06, 0.07)), gt.empty_state(1)[0]])
     t = SE2Transform(phi=math.pi / 2, pivot=(160.0, 80.0), shift=(0.0, 0.0))  # about the workspace centre

@@ -15,6 +15,10 @@ A batch is a dict of tensors:
   ground-truth state (``etn.state``) of the observation;
 * ``goal_color`` / ``goal_depth``, for goal-conditioned datasets: the episode's goal image.
 
+A batch drawn with ``images=False`` (what the GT-state agents train on) has no ``color``,
+``depth`` or goal images: the same transform moves the poses and the state, but no image is
+warped, which makes a sample about a hundred times cheaper.
+
 Augmentation (``etn.data.augment``) applies one random SE(2) motion of the table to the
 whole sample: the images (and the goal image) are warped, and the pick and place poses and
 the ground-truth state's objects (positions and yaws) are moved by the same transform.
@@ -99,11 +103,12 @@ class DemoDataset:
     def _pixel(self, xy) -> tuple[int, int]:
         return geometry.world_to_pixel(xy, self.bounds, self.pixel_size)
 
-    def sample(self, index: int, rng: np.random.Generator) -> dict:
-        """Sample ``index``, augmented with a fresh random SE(2) transform if enabled."""
+    def sample(self, index: int, rng: np.random.Generator, images: bool = True) -> dict:
+        """Sample ``index``, augmented with a fresh random SE(2) transform if enabled; without
+        its images (and with the same poses and state) when ``images`` is False."""
         color, depth = self.color[index], self.depth[index]
         goal = None
-        if self.has_goal:
+        if self.has_goal and images:
             e = int(self._episode_of[index])
             goal = (self.goal_color[e], self.goal_depth[e])
         pick_uv, place_uv = self._pixel(self.pick[index][:2]), self._pixel(self.place[index][:2])
@@ -113,15 +118,16 @@ class DemoDataset:
         if self.augment:
             h, w = depth.shape
             t = random_transform((h, w), [pick_uv, place_uv], rng)
-            # the goal image turns and shifts with the scene (o_t and o_g in one frame)
-            planes = [color.permute(2, 0, 1).float(), depth[None]]
-            if goal is not None:
-                planes += [goal[0].permute(2, 0, 1).float(), goal[1][None]]
-            image = t.warp(torch.cat(planes, dim=0))
-            color = image[:3].round().clamp(0, 255).to(torch.uint8).permute(1, 2, 0)
-            depth = image[3]
-            if goal is not None:
-                goal = (image[4:7].round().clamp(0, 255).to(torch.uint8).permute(1, 2, 0), image[7])
+            if images:
+                # the goal image turns and shifts with the scene (o_t and o_g in one frame)
+                planes = [color.permute(2, 0, 1).float(), depth[None]]
+                if goal is not None:
+                    planes += [goal[0].permute(2, 0, 1).float(), goal[1][None]]
+                image = t.warp(torch.cat(planes, dim=0))
+                color = image[:3].round().clamp(0, 255).to(torch.uint8).permute(1, 2, 0)
+                depth = image[3]
+                if goal is not None:
+                    goal = (image[4:7].round().clamp(0, 255).to(torch.uint8).permute(1, 2, 0), image[7])
             pick_uv = tuple(int(round(c)) for c in t.apply_to_pixel(pick_uv))
             place_uv = tuple(int(round(c)) for c in t.apply_to_pixel(place_uv))
             pick_xy = t.apply_to_world(pick_xy, self.bounds, self.pixel_size)
@@ -131,8 +137,7 @@ class DemoDataset:
             pick_theta = geometry.wrap_angle(pick_theta + t.world_yaw)
             place_theta = geometry.wrap_angle(place_theta + t.world_yaw)
         return {
-            "color": color,
-            "depth": depth,
+            **({"color": color, "depth": depth} if images else {}),
             **({} if goal is None else {"goal_color": goal[0], "goal_depth": goal[1]}),
             **({} if state is None else {"state": torch.from_numpy(np.array(state, dtype=np.float32))}),
             "pick_uv": torch.tensor(pick_uv, dtype=torch.long),
@@ -143,8 +148,10 @@ class DemoDataset:
             "place_theta": torch.tensor(place_theta, dtype=torch.float32),
         }
 
-    def batch(self, batch_size: int, rng: np.random.Generator, part: tuple[int, int] = (0, 1)) -> dict:
-        """Part ``part = (r, n)`` of a batch of ``batch_size`` samples drawn uniformly with replacement.
+    def batch(self, batch_size: int, rng: np.random.Generator, part: tuple[int, int] = (0, 1),
+              images: bool = True) -> dict:
+        """Part ``part = (r, n)`` of a batch of ``batch_size`` samples drawn uniformly with replacement
+        (without images when ``images`` is False: the same draws, transforms, poses and states).
 
         ``rng`` draws every sample's index and the seed of its own augmentation generator,
         for the whole batch, whatever the part: the r-th of n equal parts (what data-parallel
@@ -165,6 +172,6 @@ class DemoDataset:
         indices = rng.integers(0, len(self), size=batch_size)
         seeds = rng.integers(0, np.iinfo(np.int64).max, size=batch_size)
         b = batch_size // parts
-        samples = [self.sample(int(indices[j]), np.random.default_rng(int(seeds[j])))
+        samples = [self.sample(int(indices[j]), np.random.default_rng(int(seeds[j])), images)
                    for j in range(rank * b, (rank + 1) * b)]
         return {key: torch.stack([s[key] for s in samples]) for key in samples[0]}

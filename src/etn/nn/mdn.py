@@ -3,7 +3,7 @@
 ``MixtureDensity(in_features, dim, k)`` maps features (B, F) to the parameters of k diagonal
 Gaussians: mixture logits (B, k), means (B, k, D) and log standard deviations (B, k, D)
 (clamped to [LOG_STD_MIN, LOG_STD_MAX] so that the likelihood stays finite on a single
-demonstration). ``nll`` is the mean negative log-likelihood of targets (B, D); ``mode`` the
+demonstration, and bounded: see ``LOG_STD_MIN``). ``nll`` is the mean negative log-likelihood of targets (B, D); ``mode`` the
 mean of the most probable component, the decision the regression baselines take.
 
 A mixture, unlike a plain regression, can keep several modes apart (two blocks that could be
@@ -17,7 +17,14 @@ import math
 import torch
 from torch import nn
 
-LOG_STD_MIN, LOG_STD_MAX = -7.0, 2.0
+#: Bounds of each component's log standard deviation. The floor, exp(-3.2) = 0.04 (1 cm and
+#: ~2.3 degrees in the regression agents' pose units of 0.25 m), bounds the likelihood as Ravens'
+#: MDN loss does (it clips each density at 1e8, about a 9 mm spread in its 6 numbers). With a
+#: floor of exp(-7) a GT-state MLP drove its components to 0.2 mm and its loss to -26 on one
+#: demonstration, and each Adam step then threw the sharp component's mean centimetres off
+#: (its checkpoint after 500 steps missed the demonstrated pick by 5 cm and failed the episode;
+#: with this floor it repeats the demonstration).
+LOG_STD_MIN, LOG_STD_MAX = -3.2, 2.0
 
 
 class MixtureDensity(nn.Module):
