@@ -55,6 +55,10 @@ def test_pose_vectors_round_trip():
     v = coder.pose_targets(batch)
     assert v.shape == (1, ACTION_DIM)
     np.testing.assert_allclose(v[0, :2].numpy(), [(0.3 - 0.5) / 0.25, -0.4 / 0.25], atol=1e-6)
+    # the place carries the turn (place yaw - pick yaw), which augmentation leaves unchanged
+    np.testing.assert_allclose(v[0, 6:].numpy(), [math.cos(-3.5), math.sin(-3.5)], atol=1e-6)
+    turned = dict(batch, pick_theta=batch["pick_theta"] + 1.2, place_theta=batch["place_theta"] + 1.2)
+    np.testing.assert_allclose(coder.pose_targets(turned)[0, 4:].numpy(), v[0, 4:].numpy(), atol=1e-6)
     action = coder.action_from_vector(v[0].numpy())
     np.testing.assert_allclose(action["pick"], (0.3, -0.4, 0.5), atol=1e-6)
     np.testing.assert_allclose(action["place"], (0.7, 0.45, -3.0), atol=1e-6)

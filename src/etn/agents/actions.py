@@ -14,8 +14,12 @@ the world (rows along +y), so an image angle is minus the world yaw
 
 Pose vectors (the regression agents: Conv-MLP, GT-State MLP): a pose (x, y, theta) is the
 4-vector ``((x - cx) / POSE_SCALE, (y - cy) / POSE_SCALE, cos theta, sin theta)``, (cx, cy)
-the workspace's centre; an action is its pick's and its place's, 8 numbers
-(``pose_targets``, ``action_from_vector``).
+the workspace's centre; an action is 8 numbers (``pose_targets``, ``action_from_vector``): the
+pick's pose vector, then the place's with the *turn* ``place.theta - pick.theta`` as its angle.
+The turn is what the object does and what the scene determines; the two yaws alone are not
+(SE(2) augmentation adds its random angle to both, and a suction pick's yaw is arbitrary), so
+a regressor of the place's absolute yaw learns the mean of noise. Zeng et al.'s GT-State agent
+likewise leaves the action's angles out of its augmentation.
 """
 
 from __future__ import annotations
@@ -102,16 +106,18 @@ class ActionCoder:
         return float(b[0].mean()), float(b[1].mean())
 
     def pose_targets(self, batch: dict, device: str = "cpu"):
-        """(B, 8) float32 pose vectors of a dataset batch's pick and place (``pick_xy``,
-        ``pick_theta``, ``place_xy``, ``place_theta``, after augmentation)."""
+        """(B, 8) float32 action vectors of a dataset batch (``pick_xy``, ``pick_theta``,
+        ``place_xy``, ``place_theta``, after augmentation): the pick's pose vector, then the
+        place's position with the turn ``place_theta - pick_theta`` (module docstring)."""
         import torch
 
         c = torch.tensor(self.center, dtype=torch.float32)
+        pick_theta = batch["pick_theta"].float()
+        angles = {"pick": pick_theta, "place": batch["place_theta"].float() - pick_theta}
         parts = []
         for key in ("pick", "place"):
             xy = (batch[f"{key}_xy"].float() - c) / POSE_SCALE
-            theta = batch[f"{key}_theta"].float()
-            parts += [xy, torch.cos(theta)[:, None], torch.sin(theta)[:, None]]
+            parts += [xy, torch.cos(angles[key])[:, None], torch.sin(angles[key])[:, None]]
         return torch.cat(parts, dim=1).to(device)
 
     def pose_from_vector(self, v) -> tuple[float, float, float]:
@@ -124,9 +130,12 @@ class ActionCoder:
         return x, y, geometry.wrap_angle(float(np.arctan2(v[3], v[2])))
 
     def action_from_vector(self, v) -> dict:
-        """An action vector (8 numbers: pick's pose vector, then place's) -> world action."""
+        """An action vector (8 numbers: the pick's pose vector, then the place's with the turn as
+        its angle) -> world action, the place's yaw the pick's plus the turn."""
         v = np.asarray(v, dtype=np.float64).reshape(ACTION_DIM)
-        return {"pick": self.pose_from_vector(v[:POSE_DIM]), "place": self.pose_from_vector(v[POSE_DIM:])}
+        pick = self.pose_from_vector(v[:POSE_DIM])
+        qx, qy, turn = self.pose_from_vector(v[POSE_DIM:])
+        return {"pick": pick, "place": (qx, qy, geometry.wrap_angle(pick[2] + turn))}
 
     def decode(self, pick_uv, pick_bin, place_uv, place_bin) -> dict:
         """Network argmaxes -> ``{"pick": (x, y, theta), "place": (x, y, theta)}``."""
