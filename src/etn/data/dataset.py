@@ -17,7 +17,7 @@ A batch is a dict of tensors:
 
 A batch drawn with ``images=False`` (what the GT-state agents train on) has no ``color``,
 ``depth`` or goal images: the same transform moves the poses and the state, but no image is
-warped, which makes a sample about a hundred times cheaper.
+warped (a GT-state training run spent 11x less CPU time per sample).
 
 Augmentation (``etn.data.augment``) applies one random SE(2) motion of the table to the
 whole sample: the images (and the goal image) are warped, and the pick and place poses and
