@@ -17,7 +17,7 @@ A batch is a dict of tensors:
 
 A batch drawn with ``images=False`` (what the GT-state agents train on) has no ``color``,
 ``depth`` or goal images: the same transform moves the poses and the state, but no image is
-warped (a GT-state training run spent 11x less CPU time per sample).
+warped (a block-insertion sample: 0.3 ms instead of 3-5 ms).
 
 Augmentation (``etn.data.augment``) applies one random SE(2) motion of the table to the
 whole sample: the images (and the goal image) are warped, and the pick and place poses and

@@ -2,9 +2,10 @@
 
 ``MixtureDensity(in_features, dim, k)`` maps features (B, F) to the parameters of k diagonal
 Gaussians: mixture logits (B, k), means (B, k, D) and log standard deviations (B, k, D)
-(clamped to [LOG_STD_MIN, LOG_STD_MAX] so that the likelihood stays finite on a single
-demonstration, and bounded: see ``LOG_STD_MIN``). ``nll`` is the mean negative log-likelihood of targets (B, D); ``mode`` the
-mean of the most probable component, the decision the regression baselines take.
+(clamped to [LOG_STD_MIN, LOG_STD_MAX], so that the likelihood stays finite and bounded on a
+single demonstration: see ``LOG_STD_MIN``). ``nll`` is the mean negative log-likelihood of
+targets (B, D); ``mode`` the mean of the most probable component, the decision the regression
+baselines take.
 
 A mixture, unlike a plain regression, can keep several modes apart (two blocks that could be
 picked first) instead of averaging them into a pose between the objects.

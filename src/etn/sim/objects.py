@@ -82,12 +82,14 @@ def extent(parts) -> tuple[float, float, float]:
 
 
 def part_corners(part) -> np.ndarray:
-    """(4, 2) xy corners of a part's footprint in the body frame (a Cylinder: its bounding square)."""
+    """(4, 2) xy corners of a part's footprint in the body frame (a Cylinder: its axis-aligned
+    bounding square, whatever its yaw: a circle does not turn)."""
     if isinstance(part, Cylinder):
         hx = hy = part.radius
+        c, s = 1.0, 0.0
     else:
         hx, hy = part.half_extents[0], part.half_extents[1]
-    c, s = np.cos(part.yaw), np.sin(part.yaw)
+        c, s = np.cos(part.yaw), np.sin(part.yaw)
     local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
     return local @ np.array([[c, s], [-s, c]]) + np.asarray(part.offset[:2])
 
