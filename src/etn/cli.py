@@ -324,6 +324,9 @@ def bench_learn(
                                       help="run every cell as a Ray task: 'local' starts Ray on this machine, "
                                            "else a cluster address (auto, HOST:6379, ray://HOST:10001; --root "
                                            "on a file system all nodes see); needs Ray, the optional 'ray' extra"),
+    record: Optional[Path] = typer.Option(None, help="append each finished cell (settings, test score, validation "
+                                                     "curve, commit) as a JSON line to this file; "
+                                                     "`etn bench report` reads it"),
 ) -> None:
     """Train and evaluate agents side by side on the same data and budget (Table 1 layout)."""
     from etn.bench import learn
@@ -334,12 +337,12 @@ def bench_learn(
                     eval_every=eval_every, eval_episodes=eval_episodes, root=root, batch_size=batch_size, size=size,
                     seed=seed, device=device, lr=lr, lr_schedule=lr_schedule, eval_workers=eval_workers)
         if ray is None:
-            cells = learn.run(**grid, test_episodes=test_episodes, workers=workers)
+            cells = learn.run(**grid, test_episodes=test_episodes, workers=workers, record=record)
         else:
             from etn.bench import ray_grid
 
             cells, failures = ray_grid.run(learn.grid(**grid), test_episodes, root, address=ray, workers=workers,
-                                           echo=typer.echo)
+                                           echo=typer.echo, record=record)
     except ValueError as err:
         _fail(str(err))
     for failure in failures:
@@ -348,6 +351,31 @@ def bench_learn(
           **{f"{c.task}/{c.agent}/{c.demos}": round(100 * c.test_reward, 1) for c in cells})
     if failures:
         raise typer.Exit(code=1)
+
+
+@bench_app.command("report")
+def bench_report(
+    records: Path = typer.Argument(..., help="a JSON-lines file of learn records (`etn bench learn --record`)"),
+    tasks: Optional[str] = typer.Option(None, help="comma-separated tasks (default: all in the file)"),
+    agents: Optional[str] = typer.Option(None, help="comma-separated agents, in the order of the bars"),
+    demos: Optional[str] = typer.Option(None, help="comma-separated numbers of demonstrations"),
+    plot: Optional[Path] = typer.Option(None, help="write the bar chart (PNG) here"),
+) -> None:
+    """Measured cells beside the published numbers (markdown table, optional bar chart)."""
+    from etn.bench import report
+
+    try:
+        chosen = report.select(report.load_records(records), tasks=tasks.split(",") if tasks else None,
+                               agents=agents.split(",") if agents else None,
+                               demos=_ints(demos, "demos") if demos else None)
+        if not chosen:
+            raise ValueError(f"{records}: no records match the given tasks, agents and demos")
+        typer.echo(report.markdown(chosen))
+        if plot is not None:
+            report.plot(chosen, plot, agents=agents.split(",") if agents else None)
+    except ValueError as err:
+        _fail(str(err))
+    _emit(command="bench-report", records=len(chosen), **({"plot": str(plot)} if plot is not None else {}))
 
 
 @bench_app.command("converge")

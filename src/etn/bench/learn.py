@@ -115,6 +115,30 @@ def finished_cell(config: TrainConfig, test_episodes: int) -> LearnCell | None:
     return _cached_cell(Path(config.out), test_episodes)
 
 
+def cell_record(config: TrainConfig, cell: LearnCell, test_episodes: int) -> dict:
+    """``cell`` of ``config`` as a learn record (``etn.bench.report``: settings, test score, validation curve)."""
+    from etn.bench.report import source_commit
+    from etn.run import eval_curve
+
+    return {
+        "task": cell.task, "agent": cell.agent, "demos": cell.demos, "steps": cell.steps,
+        "batch_size": config.batch_size, "lr": config.lr, "size": config.size, "seed": config.seed,
+        "test_reward": round(100 * cell.test_reward, 1), "test_solved": round(100 * cell.test_solved, 1),
+        "test_episodes": test_episodes, "best_step": cell.best_step,
+        "validation": {str(step): round(100 * reward, 1) for step, reward in eval_curve(config.out)},
+        "train_minutes": round(cell.seconds / 60, 1), "commit": source_commit(),
+    }
+
+
+def keep_record(path: str | Path, config: TrainConfig, cell: LearnCell, test_episodes: int) -> None:
+    """Append ``cell``'s record to the JSON-lines file ``path`` unless it already holds it."""
+    from etn.bench.report import append_record, has_record
+
+    entry = cell_record(config, cell, test_episodes)
+    if not has_record(path, entry):
+        append_record(path, entry)
+
+
 def run_cell(config: TrainConfig, test_episodes: int, progress: bool = True) -> LearnCell:
     """One cell: train (resuming its run folder), take the best validation checkpoint, test it.
 
@@ -159,11 +183,15 @@ def run(
     lr: float = DEFAULT_LR,
     lr_schedule: str = "constant",
     eval_workers: int = 1,
+    record: str | Path | None = None,
 ) -> list[LearnCell]:
     """Every cell of the grid in this process, one after another (``etn.bench.ray_grid``: on Ray).
 
     ``workers``: processes for the demonstrations; ``eval_workers``: for each evaluation.
+    ``record``: a JSON-lines file each cell is appended to as it finishes, unless it holds it
+    already (``keep_record``; the format: ``etn.bench.report``).
     """
+
     configs = grid(tasks, demos, agents, steps, eval_every, eval_episodes, root, batch_size, size, seed, device,
                    lr, lr_schedule, eval_workers)
     cells: list[LearnCell] = []
@@ -172,6 +200,8 @@ def run(
         ensure_demos(task, max(c.demos for c in mine), Path(root) / "data", workers=workers)
         for config in mine:
             cell = finished_cell(config, test_episodes) or run_cell(config, test_episodes)
+            if record is not None:
+                keep_record(record, config, cell, test_episodes)
             cells.append(cell)
             print_table(cells)
     return cells

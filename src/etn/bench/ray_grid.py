@@ -97,18 +97,25 @@ def run(
     workers: int = 1,
     num_cpus: int | None = None,
     echo=print,
+    record: str | Path | None = None,
 ) -> tuple[list[learn.LearnCell], list[GridFailure]]:
     """Run the cells ``configs`` (``learn.grid``) as Ray tasks; (finished cells, failures).
 
     ``num_cpus`` caps a local instance's CPUs (default: all). ``echo`` prints the progress
-    lines. The cells are returned in the grid's order, read from the run folders.
+    lines. The cells are returned in the grid's order, read from the run folders; with
+    ``record``, the driver appends each finished cell to that file (``learn.keep_record``).
     """
     root = str(Path(root).resolve())
     configs = [dataclasses.replace(c, data=str(Path(c.data).resolve()), out=str(Path(c.out).resolve()))
                for c in configs]
     with connected(address, num_cpus) as ray:
         failures = _drive(ray, configs, test_episodes, root, workers, echo)
-    cells = [c for c in (learn.finished_cell(config, test_episodes) for config in configs) if c is not None]
+    finished = [(config, learn.finished_cell(config, test_episodes)) for config in configs]
+    cells = [cell for _, cell in finished if cell is not None]
+    if record is not None:
+        for config, cell in finished:
+            if cell is not None:
+                learn.keep_record(record, config, cell, test_episodes)
     if cells:
         learn.print_table(cells)
     return cells, failures

@@ -1,0 +1,203 @@
+"""Learning-benchmark records: one JSON line per finished cell, and the report built from them.
+
+A *record* is what a finished ``etn bench learn`` cell measured, with the settings needed to
+say how (so a results table can be rebuilt from it long after the run folders are gone)::
+
+    {"task", "agent", "demos", "steps", "batch_size", "lr", "size", "seed",
+     "test_reward": % (mean reward of the chosen checkpoint on the test seeds),
+     "test_solved": % (share of solved test episodes), "test_episodes",
+     "best_step" (chosen by validation), "validation": {"STEP": % mean reward, ...},
+     "train_minutes", "commit" (of the etn source that ran it, "-dirty" if it had changes)}
+
+Records are appended to a JSON-lines file (``append_record``: one ``write`` of one line in
+append mode, so two benchmarks side by side can share a file). ``load_records`` reads it
+back; where a cell was measured more than once (same task, agent, demos, steps, batch size,
+learning rate, size and seed) the last line counts. Older files may lack the settings fields
+added later (``lr``, ``size``, ``seed``, ``test_solved``, ``train_minutes``); they read as None.
+
+``markdown`` renders records in the layout of the paper's Table 1 with the published value
+beside ours (``etn.bench.paper``); ``plot`` draws ours against the paper's, one panel per
+number of demonstrations.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+from etn.bench.paper import SOURCES, paper_value, task_order
+
+REQUIRED = ("task", "agent", "demos", "steps", "test_reward", "test_episodes", "best_step")
+OPTIONAL = ("batch_size", "lr", "size", "seed", "test_solved", "validation", "train_minutes", "commit")
+#: The fields that say which measurement a record is (a later record with the same ones replaces it).
+IDENTITY = ("task", "agent", "demos", "steps", "batch_size", "lr", "size", "seed")
+
+
+def source_commit() -> str | None:
+    """The git commit of the etn source tree this process imports (``-dirty`` if it has changes), or None.
+
+    None when etn is not run from a git checkout (an installed wheel) or git is missing.
+    """
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "-C", str(here), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, timeout=10)
+        if head.returncode != 0:
+            return None
+        status = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--", str(here.parent)],
+                                capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head.stdout.strip() + ("-dirty" if status.stdout.strip() else "")
+
+
+def append_record(path: str | Path, record: dict) -> None:
+    """Append ``record`` as one JSON line to ``path`` (created with its folder if missing).
+
+    One ``os.write`` in append mode, then ``fsync``: concurrent writers do not interleave
+    their lines, and a crash leaves at most a last line without its newline, which
+    ``load_records`` reports and skips.
+    """
+    missing = [k for k in REQUIRED if k not in record]
+    if missing:
+        raise ValueError(f"a learn record needs {', '.join(missing)}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    line = (json.dumps(record) + "\n").encode()
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, line)
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def has_record(path: str | Path, record: dict) -> bool:
+    """Whether ``path`` exists and already holds this measurement with this result."""
+    if not Path(path).exists():
+        return False
+    key = tuple(record.get(k) for k in IDENTITY)
+    return any(tuple(r[k] for k in IDENTITY) == key and r["test_reward"] == record["test_reward"]
+               and r["best_step"] == record["best_step"] for r in load_records(path))
+
+
+def load_records(path: str | Path) -> list[dict]:
+    """The records of ``path``, the last one of each measurement, in file order.
+
+    ``ValueError`` naming the file and line for a line that is not a record (bad JSON, or
+    a required field missing); a last line cut short by a crash is skipped with a warning.
+    """
+    from etn.io import warn
+
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read learn records ({err.strerror or err})") from None
+    lines = text.split("\n")
+    by_key: dict[tuple, dict] = {}
+    for number, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+        except ValueError:
+            if number == len(lines):  # the last line, with no newline: a write cut short
+                warn(f"{path}:{number}: an incomplete last line was skipped")
+                continue
+            raise ValueError(f"{path}:{number}: not a JSON line") from None
+        if not isinstance(record, dict) or any(k not in record for k in REQUIRED):
+            raise ValueError(f"{path}:{number}: a learn record needs the fields {', '.join(REQUIRED)}")
+        for k in OPTIONAL:
+            record.setdefault(k, None)
+        key = tuple(record[k] for k in IDENTITY)
+        by_key.pop(key, None)  # re-insert: the last measurement keeps its place at the end
+        by_key[key] = record
+    return list(by_key.values())
+
+
+def select(records: list[dict], tasks=None, agents=None, demos=None) -> list[dict]:
+    """The records whose task, agent and number of demos are in the given lists (None: any)."""
+    return [r for r in records
+            if (tasks is None or r["task"] in tasks) and (agents is None or r["agent"] in agents)
+            and (demos is None or r["demos"] in demos)]
+
+
+def _sorted(records: list[dict]) -> list[dict]:
+    return sorted(records, key=lambda r: (r["demos"], task_order(r["task"]), r["task"], r["agent"]))
+
+
+def _validation(record: dict) -> str:
+    curve = record.get("validation") or {}
+    return " / ".join(f"{v:g}" for _, v in sorted((int(s), v) for s, v in curve.items()))
+
+
+def markdown(records: list[dict]) -> str:
+    """A markdown table: one row per record, ours beside the published value and their ratio."""
+    head = ("| task | demos | agent | ours: test % @ step | published | ours / published | validation % "
+            "(each evaluation) | budget | commit |")
+    rows = [head, "| " + " | ".join(["---"] * 9) + " |"]
+    for r in _sorted(records):
+        ref = paper_value(r["task"], r["agent"], r["demos"])
+        published = "" if ref is None else f"{ref:g} ({SOURCES.get(r['agent'], '')})"
+        ratio = "" if not ref else f"{r['test_reward'] / ref:.0%}"
+        budget = f"{r['steps']} steps x batch {r['batch_size'] or '?'}, {r['test_episodes']} test seeds"
+        rows.append(f"| {r['task']} | {r['demos']} | {r['agent']} | {r['test_reward']:.1f} @{r['best_step']} | "
+                    f"{published} | {ratio} | {_validation(r)} | {budget} | {r['commit'] or ''} |")
+    return "\n".join(rows)
+
+
+def plot(records: list[dict], out: str | Path, agents: list[str] | None = None) -> Path:
+    """Bars of our test success beside the published one: one panel per number of demos, tasks along x.
+
+    ``agents`` fixes the order (and choice) of the bars; default: the records' agents in file order.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not records:
+        raise ValueError("no learn records to plot")
+    agents = agents or list(dict.fromkeys(r["agent"] for r in records))
+    panels = sorted({r["demos"] for r in records})
+    by_key = {(r["task"], r["agent"], r["demos"]): r for r in records}
+    colours = plt.get_cmap("tab10")
+    fig, axes = plt.subplots(len(panels), 1, figsize=(11, 3.4 * len(panels)), dpi=110, squeeze=False)
+    width = 0.8 / max(1, len(agents))
+    for ax, n in zip(axes[:, 0], panels):
+        tasks = sorted({r["task"] for r in records if r["demos"] == n}, key=lambda t: (task_order(t), t))
+        for i, agent in enumerate(agents):
+            xs, ours, refs = [], [], []
+            for j, task in enumerate(tasks):
+                r = by_key.get((task, agent, n))
+                if r is None:
+                    continue
+                x = j - 0.4 + (i + 0.5) * width
+                xs.append(x)
+                ours.append(r["test_reward"])
+                refs.append(paper_value(task, agent, n))
+            colour = colours(i % 10)
+            ax.bar(xs, ours, width * 0.9, color=colour, label=f"{agent} (ours)")
+            pub = [(x, v) for x, v in zip(xs, refs) if v is not None]
+            if pub:  # the published value: an open bar outline over ours
+                ax.bar([x for x, _ in pub], [v for _, v in pub], width * 0.9, fill=False, edgecolor="black",
+                       linestyle="--", linewidth=0.9)
+            for x, v in zip(xs, ours):
+                ax.text(x, v + 1.5, f"{v:.0f}", ha="center", va="bottom", fontsize=6.5)
+        ax.set_xticks(range(len(tasks)))
+        ax.set_xticklabels(tasks, rotation=20, ha="right", fontsize=8)
+        ax.set_ylim(0, 112)
+        ax.set_ylabel("test success (%)")
+        ax.set_title(f"{n} demonstration{'s' if n > 1 else ''}: ours (filled) and published (dashed outline)",
+                     fontsize=9)
+        ax.grid(axis="y", alpha=0.3)
+        ax.legend(loc="upper right", fontsize=7, ncol=len(agents))
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out
