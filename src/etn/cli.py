@@ -360,8 +360,10 @@ def bench_report(
     agents: Optional[str] = typer.Option(None, help="comma-separated agents, in the order of the bars"),
     demos: Optional[str] = typer.Option(None, help="comma-separated numbers of demonstrations"),
     plot: Optional[Path] = typer.Option(None, help="write the bar chart (PNG) here"),
+    curves: Optional[Path] = typer.Option(None, help="write the validation curves (PNG, success vs SGD steps, "
+                                                     "one panel per task and demos) here"),
 ) -> None:
-    """Measured cells beside the published numbers (markdown table, optional bar chart)."""
+    """Measured cells beside the published numbers (markdown table, optional bar chart and curves)."""
     from etn.bench import report
 
     try:
@@ -373,9 +375,12 @@ def bench_report(
         typer.echo(report.markdown(chosen))
         if plot is not None:
             report.plot(chosen, plot, agents=agents.split(",") if agents else None)
+        if curves is not None:
+            report.plot_curves(chosen, curves, agents=agents.split(",") if agents else None)
     except ValueError as err:
         _fail(str(err))
-    _emit(command="bench-report", records=len(chosen), **({"plot": str(plot)} if plot is not None else {}))
+    _emit(command="bench-report", records=len(chosen), **({"plot": str(plot)} if plot is not None else {}),
+          **({"curves": str(curves)} if curves is not None else {}))
 
 
 @bench_app.command("converge")

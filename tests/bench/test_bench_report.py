@@ -75,12 +75,16 @@ def test_cli_report_prints_the_table_and_draws_the_chart(tmp_path):
     for r in (_record(), _record(agent="transporter", test_reward=7.7), _record(task="block-insertion", demos=1)):
         report.append_record(path, r)
     png = tmp_path / "docs" / "table1.png"
-    result = CliRunner().invoke(app, ["bench", "report", str(path), "--demos", "10", "--plot", str(png)])
+    curves = tmp_path / "docs" / "curves.png"
+    result = CliRunner().invoke(app, ["bench", "report", str(path), "--demos", "10", "--plot", str(png),
+                                      "--curves", str(curves)])
     assert result.exit_code == 0, result.output
     assert "| towers-of-hanoi | 10 | transporter | 7.7 @750 |" in result.output
     assert "block-insertion" not in result.output  # --demos 10 left the 1-demo record out
     assert "records=2" in result.output
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert png.read_bytes()[:8] == curves.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(ValueError, match="no learn records with a validation curve"):
+        report.plot_curves([_record(validation=None)], tmp_path / "none.png")
 
     (tmp_path / "bad.jsonl").write_text("not json\n\n")
     bad = CliRunner().invoke(app, ["bench", "report", str(tmp_path / "bad.jsonl")])

@@ -7,7 +7,9 @@ say how (so a results table can be rebuilt from it long after the run folders ar
      "test_reward": % (mean reward of the chosen checkpoint on the test seeds),
      "test_solved": % (share of solved test episodes), "test_episodes",
      "best_step" (chosen by validation), "validation": {"STEP": % mean reward, ...},
-     "train_minutes", "commit" (of the etn source that ran it, "-dirty" if it had changes)}
+     "train_minutes" (training wall time of the call that finished the cell: a resumed cell's
+     last part only; not a speed measurement where other jobs shared the machine),
+     "commit" (of the etn source that ran it, "-dirty" if it had changes)}
 
 Records are appended to a JSON-lines file (``append_record``: one ``write`` of one line in
 append mode, so two benchmarks side by side can share a file). ``load_records`` reads it
@@ -17,7 +19,8 @@ added later (``lr``, ``size``, ``seed``, ``test_solved``, ``train_minutes``); th
 
 ``markdown`` renders records in the layout of the paper's Table 1 with the published value
 beside ours (``etn.bench.paper``); ``plot`` draws ours against the paper's, one panel per
-number of demonstrations.
+number of demonstrations; ``plot_curves`` the validation curves, agents side by side (the layout
+of the paper's ablation figure).
 """
 
 from __future__ import annotations
@@ -195,6 +198,55 @@ def plot(records: list[dict], out: str | Path, agents: list[str] | None = None) 
                      fontsize=9)
         ax.grid(axis="y", alpha=0.3)
         ax.legend(loc="upper right", fontsize=7, ncol=len(agents))
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out
+
+
+def plot_curves(records: list[dict], out: str | Path, agents: list[str] | None = None) -> Path:
+    """Validation success vs SGD steps, one panel per (task, demos), one line per agent.
+
+    The points are the periodic validation evaluations of each record (``validation``); a star
+    marks the test score of the chosen checkpoint at its step. Records without a validation
+    curve are left out; ``ValueError`` if none has one.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    records = [r for r in records if r.get("validation")]
+    if not records:
+        raise ValueError("no learn records with a validation curve to plot")
+    agents = agents or list(dict.fromkeys(r["agent"] for r in records))
+    panels = sorted({(r["task"], r["demos"]) for r in records}, key=lambda p: (p[1], task_order(p[0]), p[0]))
+    cols = min(3, len(panels))
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.3 * rows), dpi=110, squeeze=False)
+    colours = plt.get_cmap("tab10")
+    for ax, (task, n) in zip(axes.flat, panels):
+        for i, agent in enumerate(agents):
+            r = next((r for r in records if (r["task"], r["demos"], r["agent"]) == (task, n, agent)), None)
+            if r is None:
+                continue
+            curve = sorted((int(s), v) for s, v in r["validation"].items())
+            colour = colours(i % 10)
+            ax.plot([s for s, _ in curve], [v for _, v in curve], marker="o", color=colour, label=agent)
+            ax.plot([r["best_step"]], [r["test_reward"]], marker="*", markersize=12, color=colour,
+                    markeredgecolor="black", linestyle="none")
+        ax.set_title(f"{task}, {n} demo{'s' if n > 1 else ''}", fontsize=9)
+        ax.set_xlabel("SGD steps")
+        ax.set_ylabel("validation success (%)")
+        ax.set_ylim(-3, 105)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize=7)
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    fig.suptitle("lines: validation seeds at each evaluation; stars: the chosen checkpoint on the test seeds",
+                 fontsize=8)
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
