@@ -1,5 +1,7 @@
 """bench learn: a tiny cell runs end to end, and a finished cell is not trained again."""
 
+import re
+
 import pytest
 
 from etn.bench import learn, report
@@ -19,6 +21,8 @@ def test_tiny_cell_then_cached_rerun(tmp_path, monkeypatch, capsys):
         "block-insertion", "equivariant", 1, 2, 1)
     assert kept["test_reward"] == round(100 * cell.test_reward, 1) and kept["best_step"] == 2
     assert list(kept["validation"]) == ["2"] and kept["test_episodes"] == 1
+    assert kept["commit"] == cell.commit  # the source that trained it, also kept in the cell's folder
+    assert cell.commit is None or re.fullmatch(r"[0-9a-f]{4,40}(-dirty)?", cell.commit)
 
     def no_training(*args, **kwargs):
         raise AssertionError("a finished cell was trained again")

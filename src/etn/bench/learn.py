@@ -37,6 +37,7 @@ class LearnCell:
     best_step: int
     val_reward: float
     seconds: float
+    commit: str | None = None  # of the etn source that trained and tested it (None: not recorded)
 
 
 def _cached_cell(out: Path, test_episodes: int) -> LearnCell | None:
@@ -47,7 +48,7 @@ def _cached_cell(out: Path, test_episodes: int) -> LearnCell | None:
         return None
     if stored.pop("test_episodes", None) != test_episodes:
         return None
-    return LearnCell(**{f.name: stored[f.name] for f in fields(LearnCell)})
+    return LearnCell(**{f.name: stored[f.name] for f in fields(LearnCell) if f.name in stored})
 
 
 def demo_folder(root: str | Path, task: str) -> Path:
@@ -117,7 +118,6 @@ def finished_cell(config: TrainConfig, test_episodes: int) -> LearnCell | None:
 
 def cell_record(config: TrainConfig, cell: LearnCell, test_episodes: int) -> dict:
     """``cell`` of ``config`` as a learn record (``etn.bench.report``: settings, test score, validation curve)."""
-    from etn.bench.report import source_commit
     from etn.run import eval_curve
 
     return {
@@ -126,7 +126,7 @@ def cell_record(config: TrainConfig, cell: LearnCell, test_episodes: int) -> dic
         "test_reward": round(100 * cell.test_reward, 1), "test_solved": round(100 * cell.test_solved, 1),
         "test_episodes": test_episodes, "best_step": cell.best_step,
         "validation": {str(step): round(100 * reward, 1) for step, reward in eval_curve(config.out)},
-        "train_minutes": round(cell.seconds / 60, 1), "commit": source_commit(),
+        "train_minutes": round(cell.seconds / 60, 1), "commit": cell.commit,
     }
 
 
@@ -146,6 +146,7 @@ def run_cell(config: TrainConfig, test_episodes: int, progress: bool = True) -> 
     the run folder (``CELL_FILE``), so a finished cell is never run again (``finished_cell``).
     The test evaluation uses ``config.eval_workers`` processes.
     """
+    from etn.bench.report import source_commit
     from etn.evaluate import evaluate_agent
     from etn.policy import load_agent
     from etn.run import best_step, eval_curve
@@ -161,7 +162,7 @@ def run_cell(config: TrainConfig, test_episodes: int, progress: bool = True) -> 
     test = evaluate_agent(net, coder, config.task, test_episodes, next(net.parameters()).device.type,
                           progress=progress, workers=config.eval_workers, config=saved)
     cell = LearnCell(config.task, config.agent, config.demos, config.steps, test["mean_reward"], test["solved"],
-                     step, val, seconds)
+                     step, val, seconds, source_commit())
     atomic_write_text(out / CELL_FILE, json.dumps({**asdict(cell), "test_episodes": test_episodes}))
     return cell
 
