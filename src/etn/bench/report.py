@@ -243,7 +243,7 @@ def plot_curves(records: list[dict], out: str | Path, agents: list[str] | None =
         ax.set_ylabel("validation success (%)")
         ax.set_ylim(-3, 105)
         ax.grid(alpha=0.3)
-        ax.legend(loc="lower right", fontsize=7)
+        ax.legend(loc="best", fontsize=7)
     for ax in list(axes.flat)[len(panels):]:
         ax.axis("off")
     fig.suptitle("lines: validation seeds at each evaluation; stars: the chosen checkpoint on the test seeds",
