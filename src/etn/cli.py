@@ -366,17 +366,17 @@ def bench_report(
     """Measured cells beside the published numbers (markdown table, optional bar chart and curves)."""
     from etn.bench import report
 
+    names = agents.split(",") if agents else None
     try:
         chosen = report.select(report.load_records(records), tasks=tasks.split(",") if tasks else None,
-                               agents=agents.split(",") if agents else None,
-                               demos=_ints(demos, "demos") if demos else None)
+                               agents=names, demos=_ints(demos, "demos") if demos else None)
         if not chosen:
             raise ValueError(f"{records}: no records match the given tasks, agents and demos")
         typer.echo(report.markdown(chosen))
         if plot is not None:
-            report.plot(chosen, plot, agents=agents.split(",") if agents else None)
+            report.plot(chosen, plot, agents=names)
         if curves is not None:
-            report.plot_curves(chosen, curves, agents=agents.split(",") if agents else None)
+            report.plot_curves(chosen, curves, agents=names)
     except ValueError as err:
         _fail(str(err))
     _emit(command="bench-report", records=len(chosen), **({"plot": str(plot)} if plot is not None else {}),

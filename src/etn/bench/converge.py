@@ -196,6 +196,8 @@ def plot(points: list[ConvergePoint], out: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from etn.viz.plots import save_png
+
     summary = summarize(points)
     panels = sorted({(t, n) for t, n, _ in summary})
     if not panels:
@@ -220,8 +222,4 @@ def plot(points: list[ConvergePoint], out: str | Path) -> Path:
         ax.grid(alpha=0.3, which="both")
         ax.legend(loc="best", fontsize="small")
     fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return save_png(fig, out)

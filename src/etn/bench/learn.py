@@ -192,7 +192,6 @@ def run(
     ``record``: a JSON-lines file each cell is appended to as it finishes, unless it holds it
     already (``keep_record``; the format: ``etn.bench.report``).
     """
-
     configs = grid(tasks, demos, agents, steps, eval_every, eval_episodes, root, batch_size, size, seed, device,
                    lr, lr_schedule, eval_workers)
     cells: list[LearnCell] = []

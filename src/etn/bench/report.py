@@ -162,6 +162,8 @@ def plot(records: list[dict], out: str | Path, agents: list[str] | None = None) 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from etn.viz.plots import save_png
+
     if not records:
         raise ValueError("no learn records to plot")
     agents = agents or list(dict.fromkeys(r["agent"] for r in records))
@@ -200,11 +202,7 @@ def plot(records: list[dict], out: str | Path, agents: list[str] | None = None) 
         ax.grid(axis="y", alpha=0.3)
         ax.legend(loc="upper left", fontsize=7, ncol=len(agents))
     fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return save_png(fig, out)
 
 
 def plot_curves(records: list[dict], out: str | Path, agents: list[str] | None = None) -> Path:
@@ -218,6 +216,8 @@ def plot_curves(records: list[dict], out: str | Path, agents: list[str] | None =
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from etn.viz.plots import save_png
 
     records = [r for r in records if r.get("validation")]
     if not records:
@@ -249,8 +249,4 @@ def plot_curves(records: list[dict], out: str | Path, agents: list[str] | None =
     fig.suptitle("lines: validation seeds at each evaluation; stars: the chosen checkpoint on the test seeds",
                  fontsize=8)
     fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return save_png(fig, out)

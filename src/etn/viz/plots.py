@@ -7,6 +7,17 @@ from pathlib import Path
 from etn.run import METRICS_NAME, eval_curve
 
 
+def save_png(fig, out: str | Path) -> Path:
+    """Write matplotlib figure ``fig`` to ``out`` as PNG (its folder created), close it; returns ``out``."""
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, format="png")
+    plt.close(fig)
+    return out
+
+
 def plot_curves(runs: list[str | Path], out: str | Path) -> int:
     """Mean validation reward (``etn train --eval-every``) vs SGD steps, one line per run; returns the points drawn."""
     import matplotlib
@@ -29,6 +40,5 @@ def plot_curves(runs: list[str | Path], out: str | Path) -> int:
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
+    save_png(fig, out)
     return points
