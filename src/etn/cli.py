@@ -139,6 +139,8 @@ def train(
     eval_workers: int = typer.Option(1, min=1, help="processes per periodic evaluation (same rewards as 1; "
                                                     "worth it on spare cores, not beside other runs)"),
     save_every: int = typer.Option(0, min=0, help="checkpoint every K steps (0: automatic)"),
+    stop_at: Optional[float] = typer.Option(None, help="stop at the first periodic evaluation whose mean reward "
+                                                       "is >= this (0-1; default: train all --steps)"),
     seed: int = typer.Option(0, help="seed for sampling, augmentation and initialisation"),
     augment: bool = typer.Option(True, help="random SE(2) augmentation"),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
@@ -166,6 +168,7 @@ def train(
             task=task, data=str(data), out=str(out), agent=agent, size=size, demos=demos, steps=steps,
             batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, augment=augment, seed=seed, device=device,
             eval_every=eval_every, eval_episodes=eval_episodes, save_every=save_every, eval_workers=eval_workers,
+            stop_at=stop_at,
         )
         result = run_training(config)
     except ValueError as err:
@@ -327,6 +330,8 @@ def bench_learn(
     record: Optional[Path] = typer.Option(None, help="append each finished cell (settings, test score, validation "
                                                      "curve, commit) as a JSON line to this file; "
                                                      "`etn bench report` reads it"),
+    early_stop: bool = typer.Option(True, help="stop a cell at its first 100% validation score: the checkpoint "
+                                               "it picks is the same (ties go to the earliest), sooner"),
 ) -> None:
     """Train and evaluate agents side by side on the same data and budget (Table 1 layout)."""
     from etn.bench import learn
@@ -335,7 +340,8 @@ def bench_learn(
     try:
         grid = dict(tasks=tasks.split(","), demos=_ints(demos, "demos"), agents=agents.split(","), steps=steps,
                     eval_every=eval_every, eval_episodes=eval_episodes, root=root, batch_size=batch_size, size=size,
-                    seed=seed, device=device, lr=lr, lr_schedule=lr_schedule, eval_workers=eval_workers)
+                    seed=seed, device=device, lr=lr, lr_schedule=lr_schedule, eval_workers=eval_workers,
+                    stop_at=1.0 if early_stop else None)
         if ray is None:
             cells = learn.run(**grid, test_episodes=test_episodes, workers=workers, record=record)
         else:

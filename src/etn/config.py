@@ -48,6 +48,10 @@ class TrainConfig:
     #: test seeds 1, 3, 5, ... that `etn evaluate` reports on
     eval_seed_start: int = 10001
     save_every: int = 0
+    #: stop training at the first periodic evaluation whose mean reward is >= this (None: run
+    #: every step). With 1.0, a benchmark's best checkpoint (ties: the earliest) is the one it
+    #: would pick from the whole run, so stopping there saves time and changes no result
+    stop_at: float | None = None
     #: processes for each periodic evaluation (``etn.evaluate``: same rewards as 1, each worker
     #: with its own simulator and one torch thread); an execution setting, not part of the run
     eval_workers: int = 1
@@ -61,13 +65,15 @@ class TrainConfig:
     #: fields of older run configs that are ignored when loading (the networks own them now)
     LEGACY_FIELDS = ("n_rotations", "n_pick_angles")
     RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "eval_seed_start", "save_every", "eval_workers",
-                         "device", "out")
+                         "device", "out", "stop_at")
 
     def __post_init__(self) -> None:
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
         if int(self.eval_workers) < 1:
             raise ValueError(f"eval_workers must be >= 1, got {self.eval_workers}")
+        if self.stop_at is not None and not 0 < float(self.stop_at) <= 1:
+            raise ValueError(f"stop_at is a mean reward in (0, 1], got {self.stop_at}")
 
     def lr_at(self, step: int) -> float:
         """Adam's learning rate for SGD step ``step`` (1-based) of this run."""

@@ -30,7 +30,7 @@ from etn.checkpoint import checkpoint_name, latest_valid_checkpoint, load_checkp
 from etn.config import TrainConfig, resolve_device
 from etn.data.dataset import DemoDataset
 from etn.io import clean_temp_files, folder_lock, warn
-from etn.run import append_metrics, config_path, tensorboard_writer, truncate_metrics
+from etn.run import append_metrics, config_path, eval_curve, tensorboard_writer, truncate_metrics
 
 
 def warn_if_validation_elsewhere(dataset: DemoDataset, config: TrainConfig) -> bool:
@@ -145,6 +145,37 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     return result
 
 
+def _save_and_evaluate(config, out, agent, coder, optimizer, rng, device, step, save_every, bar, writer) -> bool:
+    """Rank 0's checkpoint and periodic evaluation after SGD step ``step``; whether it reached ``stop_at``."""
+    saved = step % save_every == 0 or step == config.steps
+    if saved:
+        save_checkpoint(out / checkpoint_name(step), agent, optimizer, step, config.to_dict(), rng)
+    if not config.eval_every or not (step % config.eval_every == 0 or step == config.steps):
+        return False
+    from etn.evaluate import evaluate_agent
+
+    agent.eval()
+    result = evaluate_agent(agent, coder, config.task, config.eval_episodes, device, progress=False,
+                            seed_start=config.eval_seed_start, workers=config.eval_workers, config=config)
+    agent.train()
+    record = {"step": step, "eval/mean_reward": result["mean_reward"], "eval/solved": result["solved"]}
+    append_metrics(out, record)
+    if writer:
+        writer.add_scalar("eval/mean_reward", result["mean_reward"], step)
+    bar.write(f"step {step}: eval mean reward {result['mean_reward']:.3f} solved {result['solved']:.2f}")
+    reached = config.stop_at is not None and result["mean_reward"] >= config.stop_at
+    if reached and not saved:  # the run ends here: its last checkpoint is this step's
+        save_checkpoint(out / checkpoint_name(step), agent, optimizer, step, config.to_dict(), rng)
+    return reached
+
+
+def _reached_stop(out: Path, config: TrainConfig) -> int | None:
+    """The first evaluated step of ``out`` whose mean reward reached ``config.stop_at`` (None: none did)."""
+    if config.stop_at is None:
+        return None
+    return next((step for step, reward in eval_curve(out) if reward >= config.stop_at), None)
+
+
 def _resume(out, agent, optimizer, rng, ranks) -> int:
     """Load the newest valid checkpoint of ``out`` (rank 0's pick on every rank); its step, or 0."""
     path = None
@@ -175,7 +206,10 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress, r
     last_loss = float("nan")
     images = agent.inputs != "state"  # the GT-state agents never look at the (costly to warp) images
     t0 = time.perf_counter()
-    for step in range(start + 1, config.steps + 1):
+    # a resumed run that had already stopped (rank 0 reads the metrics)
+    stopped = distributed.broadcast(_reached_stop(out, config) if start and ranks.main else None, ranks)
+    first = config.steps + 1 if stopped else start + 1
+    for step in range(first, config.steps + 1):
         batch = dataset.batch(config.batch_size, rng, part=(ranks.rank, ranks.world), images=images)
         inputs, labels = agent.training_batch(batch, coder, device)
         loss, metrics = loss_of(inputs, labels)
@@ -196,30 +230,24 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress, r
                 for k, v in record.items():
                     if k != "step":
                         writer.add_scalar(k, v, step)
-        if not ranks.main:
-            continue
-        if step % save_every == 0 or step == config.steps:
-            save_checkpoint(out / checkpoint_name(step), agent, optimizer, step, config.to_dict(), rng)
-        if config.eval_every and (step % config.eval_every == 0 or step == config.steps):
-            from etn.evaluate import evaluate_agent
-
-            agent.eval()
-            result = evaluate_agent(agent, coder, config.task, config.eval_episodes, device, progress=False,
-                                    seed_start=config.eval_seed_start, workers=config.eval_workers, config=config)
-            agent.train()
-            record = {"step": step, "eval/mean_reward": result["mean_reward"], "eval/solved": result["solved"]}
-            append_metrics(out, record)
-            if writer:
-                writer.add_scalar("eval/mean_reward", result["mean_reward"], step)
-            bar.write(f"step {step}: eval mean reward {result['mean_reward']:.3f} solved {result['solved']:.2f}")
+        reached = False
+        if ranks.main:
+            reached = _save_and_evaluate(config, out, agent, coder, optimizer, rng, device, step, save_every,
+                                         bar, writer)
+        evaluated = config.eval_every and (step % config.eval_every == 0 or step == config.steps)
+        if config.stop_at is not None and evaluated and distributed.broadcast(reached, ranks):
+            bar.write(f"step {step}: validation reached stop_at {config.stop_at:g}; training stops here")
+            stopped = step
+            break
     bar.close()
     if writer:
         writer.close()
     elapsed = time.perf_counter() - t0
-    done_steps = config.steps - start
+    done_steps = max((stopped or config.steps) - start, 0)
     return {
         "steps": config.steps,
         "resumed_from": start,
+        "stopped_at": stopped,
         "loss": last_loss,
         "seconds": elapsed,
         "steps_per_s": done_steps / elapsed if elapsed > 0 and done_steps else 0.0,

@@ -82,3 +82,24 @@ def test_more_demos_than_stored_is_a_clear_error(bi_demos, tmp_path):
     with pytest.raises(ValueError, match="holds 1 episodes, but 5 were requested"):
         train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(tmp_path / "r"), demos=5),
               progress=False)
+
+
+def test_stop_at_ends_the_run_at_its_first_perfect_validation_and_a_resume_keeps_it_stopped(bi_demos, tmp_path):
+    from etn.run import best_step, eval_curve
+
+    out = tmp_path / "run"
+    config = TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), steps=60, eval_every=10,
+                         eval_episodes=1, stop_at=1.0, device="cpu")
+    result = train(config, progress=False)
+    curve = eval_curve(out)
+    stopped = result["stopped_at"]
+    assert stopped is not None and stopped < 60, curve  # block-insertion, 1 demo: solved within tens of steps
+    assert curve[-1] == (stopped, 1.0) and all(reward < 1.0 for _, reward in curve[:-1]), curve
+    assert max(s for s, _ in list_checkpoints(out)) == stopped  # its last checkpoint is the stopping step
+    assert best_step(out) == stopped  # the step a whole run would have picked (ties go to the earliest)
+    assert max(r["step"] for r in _losses(out)) == stopped
+    again = train(config, progress=False)  # re-running the command: nothing more to train
+    assert (again["resumed_from"], again["stopped_at"]) == (stopped, stopped)
+    assert max(s for s, _ in list_checkpoints(out)) == stopped and eval_curve(out) == curve
+    with pytest.raises(ValueError, match="stop_at"):
+        TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), stop_at=1.5)

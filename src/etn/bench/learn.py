@@ -83,12 +83,15 @@ def grid(
     lr: float = DEFAULT_LR,
     lr_schedule: str = "constant",
     eval_workers: int = 1,
+    stop_at: float | None = 1.0,
 ) -> list[TrainConfig]:
     """The cells of the benchmark, one ``TrainConfig`` each, task by task (the table's order).
 
     A cell's run folder is ``root/runs/<task>-<agent>-<n>demos-<steps>steps-s<seed>[settings]``;
     cells of one task share ``demo_folder(root, task)``. Unknown tasks or agents are a
-    ``ValueError`` naming the valid ones, before anything runs.
+    ``ValueError`` naming the valid ones, before anything runs. ``stop_at`` (``TrainConfig``):
+    by default a cell stops at its first perfect validation score, which its best checkpoint
+    would be anyway (ties go to the earliest); None trains every cell for all ``steps``.
     """
     from etn.agents.registry import spec
     from etn.tasks.registry import task_class
@@ -105,7 +108,7 @@ def grid(
             task=task, data=str(demo_folder(root, task)), agent=agent, size=size, demos=n, steps=steps,
             out=str(root / "runs" / f"{task}-{agent}-{n}demos-{steps}steps-s{seed}{settings}"),
             batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, seed=seed, device=device,
-            eval_every=eval_every, eval_episodes=eval_episodes, eval_workers=eval_workers,
+            eval_every=eval_every, eval_episodes=eval_episodes, eval_workers=eval_workers, stop_at=stop_at,
         )
         for task in tasks for n in demos for agent in agents
     ]
@@ -185,6 +188,7 @@ def run(
     lr_schedule: str = "constant",
     eval_workers: int = 1,
     record: str | Path | None = None,
+    stop_at: float | None = 1.0,
 ) -> list[LearnCell]:
     """Every cell of the grid in this process, one after another (``etn.bench.ray_grid``: on Ray).
 
@@ -193,7 +197,7 @@ def run(
     already (``keep_record``; the format: ``etn.bench.report``).
     """
     configs = grid(tasks, demos, agents, steps, eval_every, eval_episodes, root, batch_size, size, seed, device,
-                   lr, lr_schedule, eval_workers)
+                   lr, lr_schedule, eval_workers, stop_at)
     cells: list[LearnCell] = []
     for task in tasks:
         mine = [c for c in configs if c.task == task]
