@@ -8,7 +8,7 @@ import torch
 
 from etn import geometry
 from etn.agents.actions import ActionCoder
-from etn.data.augment import SE2Transform, random_transform
+from etn.data.augment import SE2Transform, background_fill, random_transform
 
 
 def test_quarter_turn_about_centre_is_rot90():
@@ -27,6 +27,24 @@ def test_warp_moves_a_marked_cell_where_apply_to_pixel_says(seed):
     t = random_transform((40, 30), [p], rng, max_shift=5)
     r, c = t.apply_to_pixel(p)
     assert t.warp(img)[0, round(r), round(c)] == 1.0
+
+
+def test_a_turned_scene_shows_the_empty_table_where_the_view_ends():
+    """Out-of-view cells take the background (the table's median colour, height 0), not black."""
+    color = torch.full((40, 20, 3), 51, dtype=torch.uint8)
+    color[18:22, 8:12] = torch.tensor([200, 30, 30], dtype=torch.uint8)  # a red block in the middle
+    depth = torch.zeros(40, 20)
+    depth[18:22, 8:12] = 0.04
+    fill = background_fill(color)
+    assert fill == [51.0, 51.0, 51.0, 0.0]
+    t = SE2Transform(phi=math.pi / 4, pivot=(20.0, 10.0), shift=(0.0, 0.0))
+    planes = torch.cat((color.permute(2, 0, 1).float(), depth[None]))
+    out = t.warp(planes, fill=fill)
+    assert torch.equal(out[:, 0, 0], torch.tensor([51.0, 51.0, 51.0, 0.0]))  # a corner: outside before the turn
+    assert torch.equal(out[:, 20, 10], planes[:, 20, 10])  # the block, at the pivot, is still there
+    assert torch.equal(t.warp(planes)[:3, 0, 0], torch.zeros(3))  # without a fill: black
+    with pytest.raises(ValueError, match="fill has 3 values for 4 channels"):
+        t.warp(planes, fill=fill[:3])
 
 
 def test_random_transform_keeps_pixels_inside():

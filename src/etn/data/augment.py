@@ -69,10 +69,20 @@ class SE2Transform:
         u2, v2 = self.apply_to_pixel((u, v))
         return x0 + (v2 + 0.5) * pixel_size, y0 + (u2 + 0.5) * pixel_size
 
-    def warp(self, image: torch.Tensor, mode: str = "nearest") -> torch.Tensor:
-        """Warp a (C, H, W) or (B, C, H, W) image; cells from outside become 0."""
+    def warp(self, image: torch.Tensor, mode: str = "nearest", fill=None) -> torch.Tensor:
+        """Warp a (C, H, W) or (B, C, H, W) image; cells from outside the image become ``fill``.
+
+        ``fill``: None (0 in every channel) or C values, one per channel (e.g. the colour and
+        height of the empty table, so that a turned scene shows table where the view ends).
+        """
         squeeze = image.dim() == 3
         x = image.unsqueeze(0) if squeeze else image
+        if fill is not None:
+            fill = torch.as_tensor(fill, dtype=x.dtype, device=x.device).reshape(1, -1, 1, 1)
+            if fill.shape[1] != x.shape[1]:
+                raise ValueError(f"fill has {fill.shape[1]} values for {x.shape[1]} channels")
+            out = self.warp(x - fill, mode) + fill
+            return out[0] if squeeze else out
         _, _, h, w = x.shape
         # Output cell (r', c') samples input at the inverse transform.
         rows = torch.arange(h, dtype=torch.float64) + 0.5
@@ -92,6 +102,19 @@ class SE2Transform:
         grid = grid.unsqueeze(0).expand(x.shape[0], h, w, 2)
         out = F.grid_sample(x, grid, mode=mode, padding_mode="zeros", align_corners=False)
         return out[0] if squeeze else out
+
+
+def background_fill(color: torch.Tensor) -> list[float]:
+    """What a turned heightmap shows where the camera's view ends: the empty table.
+
+    color: uint8 (H, W, 3) -> [r, g, b, 0.0], the per-channel median colour of the image (the
+    table, which covers most of a tabletop heightmap) and height 0 (the table's surface). With
+    zeros instead (black), the corners of nearly every turned training image are black while no
+    test image has any, and a one-demo pick network learned to put its mass on the corner pixel
+    of unturned test images.
+    """
+    flat = color.reshape(-1, color.shape[-1]).float()
+    return [*flat.median(dim=0).values.tolist(), 0.0]
 
 
 def random_transform(

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from etn import geometry
-from etn.data.augment import random_transform, transform_state
+from etn.data.augment import background_fill, random_transform, transform_state
 from etn.data.episodes import SIMULATOR_SOURCE, EpisodeDir, source_of
 
 
@@ -120,10 +120,11 @@ class DemoDataset:
             t = random_transform((h, w), [pick_uv, place_uv], rng)
             if images:
                 # the goal image turns and shifts with the scene (o_t and o_g in one frame)
-                planes = [color.permute(2, 0, 1).float(), depth[None]]
+                planes, fill = [color.permute(2, 0, 1).float(), depth[None]], background_fill(color)
                 if goal is not None:
                     planes += [goal[0].permute(2, 0, 1).float(), goal[1][None]]
-                image = t.warp(torch.cat(planes, dim=0))
+                    fill += background_fill(goal[0])
+                image = t.warp(torch.cat(planes, dim=0), fill=fill)
                 color = image[:3].round().clamp(0, 255).to(torch.uint8).permute(1, 2, 0)
                 depth = image[3]
                 if goal is not None:
