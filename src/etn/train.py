@@ -150,7 +150,7 @@ def _save_and_evaluate(config, out, agent, coder, optimizer, rng, device, step, 
     saved = step % save_every == 0 or step == config.steps
     if saved:
         save_checkpoint(out / checkpoint_name(step), agent, optimizer, step, config.to_dict(), rng)
-    if not config.eval_every or not (step % config.eval_every == 0 or step == config.steps):
+    if not _evaluates_at(config, step):
         return False
     from etn.evaluate import evaluate_agent
 
@@ -167,6 +167,11 @@ def _save_and_evaluate(config, out, agent, coder, optimizer, rng, device, step, 
     if reached and not saved:  # the run ends here: its last checkpoint is this step's
         save_checkpoint(out / checkpoint_name(step), agent, optimizer, step, config.to_dict(), rng)
     return reached
+
+
+def _evaluates_at(config: TrainConfig, step: int) -> bool:
+    """Whether SGD step ``step`` ends with a periodic evaluation (every ``eval_every`` and the last)."""
+    return bool(config.eval_every) and (step % config.eval_every == 0 or step == config.steps)
 
 
 def _reached_stop(out: Path, config: TrainConfig) -> int | None:
@@ -234,8 +239,7 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress, r
         if ranks.main:
             reached = _save_and_evaluate(config, out, agent, coder, optimizer, rng, device, step, save_every,
                                          bar, writer)
-        evaluated = config.eval_every and (step % config.eval_every == 0 or step == config.steps)
-        if config.stop_at is not None and evaluated and distributed.broadcast(reached, ranks):
+        if config.stop_at is not None and _evaluates_at(config, step) and distributed.broadcast(reached, ranks):
             bar.write(f"step {step}: validation reached stop_at {config.stop_at:g}; training stops here")
             stopped = step
             break

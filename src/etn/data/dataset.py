@@ -94,6 +94,7 @@ class DemoDataset:
         self.pick = np.concatenate(picks).astype(np.float64)  # (N, 3) world x, y, theta
         self.place = np.concatenate(places).astype(np.float64)
         self.augment = augment
+        self._fills: dict[int, list[float]] = {}  # background_fill per sample, computed once
         self.bounds = np.asarray(self.metadata.get("bounds", geometry.BOUNDS), dtype=np.float64)
         self.pixel_size = float(self.metadata.get("pixel_size", geometry.PIXEL_SIZE))
 
@@ -120,11 +121,12 @@ class DemoDataset:
             t = random_transform((h, w), [pick_uv, place_uv], rng)
             if images:
                 # the goal image turns and shifts with the scene (o_t and o_g in one frame)
-                planes, fill = [color.permute(2, 0, 1).float(), depth[None]], background_fill(color)
+                planes = [color.permute(2, 0, 1).float(), depth[None]]
                 if goal is not None:
                     planes += [goal[0].permute(2, 0, 1).float(), goal[1][None]]
-                    fill += background_fill(goal[0])
-                image = t.warp(torch.cat(planes, dim=0), fill=fill)
+                if index not in self._fills:  # the same every time the sample is drawn
+                    self._fills[index] = background_fill(color) + ([] if goal is None else background_fill(goal[0]))
+                image = t.warp(torch.cat(planes, dim=0), fill=self._fills[index])
                 color = image[:3].round().clamp(0, 255).to(torch.uint8).permute(1, 2, 0)
                 depth = image[3]
                 if goal is not None:
