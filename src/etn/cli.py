@@ -143,6 +143,8 @@ def train(
                                                        "is >= this (0-1; default: train all --steps)"),
     seed: int = typer.Option(0, help="seed for sampling, augmentation and initialisation"),
     augment: bool = typer.Option(True, help="random SE(2) augmentation"),
+    padding: str = typer.Option("replicate", help="what the equivariant nets' convs see past the image edge: "
+                                                  "replicate (the edge repeated) or zeros (Ravens')"),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
     threads: Optional[int] = typer.Option(None, min=1, help="torch intra-op threads (default: torch's, one per core)"),
     ddp: int = typer.Option(0, min=0, help="data-parallel training in N processes on this machine (torchrun; gloo "
@@ -168,7 +170,7 @@ def train(
             task=task, data=str(data), out=str(out), agent=agent, size=size, demos=demos, steps=steps,
             batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, augment=augment, seed=seed, device=device,
             eval_every=eval_every, eval_episodes=eval_episodes, save_every=save_every, eval_workers=eval_workers,
-            stop_at=stop_at,
+            stop_at=stop_at, padding=padding,
         )
         result = run_training(config)
     except ValueError as err:

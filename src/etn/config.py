@@ -59,6 +59,10 @@ class TrainConfig:
     #: slots of the task's ground-truth state (``etn.state``) for the GT-state agents, filled
     #: from the task when the run starts (like ``gripper``); 0 for the agents that see images
     state_slots: int = 0
+    #: what the equivariant networks' convolutions see past the image edge
+    #: (``etn.nn.equivariant.PADDINGS``): "replicate" by default; "zeros" is Ravens' and the
+    #: authors' choice, and what every run saved before this field existed used (``from_dict``)
+    padding: str = "replicate"
     version: int = field(default=1)
 
     #: fields that may differ when a run is resumed (they do not change the model or data)
@@ -74,6 +78,10 @@ class TrainConfig:
             raise ValueError(f"eval_workers must be >= 1, got {self.eval_workers}")
         if self.stop_at is not None and not 0 < float(self.stop_at) <= 1:
             raise ValueError(f"stop_at is a mean reward in (0, 1], got {self.stop_at}")
+        from etn.nn.equivariant import PADDINGS
+
+        if self.padding not in PADDINGS:
+            raise ValueError(f"padding must be one of {', '.join(PADDINGS)}, got {self.padding!r}")
 
     def lr_at(self, step: int) -> float:
         """Adam's learning rate for SGD step ``step`` (1-based) of this run."""
@@ -89,6 +97,8 @@ class TrainConfig:
     def from_dict(cls, data: dict) -> "TrainConfig":
         # Runs written before the bin counts had one owner (the networks) stored them here too.
         data = {k: v for k, v in data.items() if k not in cls.LEGACY_FIELDS}
+        # Runs saved before the padding was a setting zero-padded their networks.
+        data.setdefault("padding", "zeros")
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - names)
         if unknown:

@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from etn.nn.equivariant import (
+    PADDINGS,
     QUOTIENT,
     REGULAR,
     TRIVIAL,
@@ -46,10 +47,11 @@ CASES = [
 ]
 
 
+@pytest.mark.parametrize("padding", PADDINGS)
 @pytest.mark.parametrize("n,ki,ko,k,quarters,steps", CASES)
-def test_conv_equivariance(n, ki, ko, k, quarters, steps):
+def test_conv_equivariance(n, ki, ko, k, quarters, steps, padding):
     torch.manual_seed(0)
-    conv = EquivariantConv(n, ki, 2, ko, 3, k).double()
+    conv = EquivariantConv(n, ki, 2, ko, 3, k, padding=padding).double()
     with torch.no_grad():
         conv.bias.normal_()
     x = torch.randn(2, conv.in_channels, 11, 10, dtype=torch.float64)
@@ -58,14 +60,30 @@ def test_conv_equivariance(n, ki, ko, k, quarters, steps):
     torch.testing.assert_close(conv(gx), expect, rtol=1e-9, atol=1e-9)
 
 
-def test_strided_conv_on_odd_sizes():
-    conv = EquivariantConv(4, TRIVIAL, 1, REGULAR, 2, 3, stride=2).double()
+@pytest.mark.parametrize("padding", PADDINGS)
+def test_strided_conv_on_odd_sizes(padding):
+    conv = EquivariantConv(4, TRIVIAL, 1, REGULAR, 2, 3, stride=2, padding=padding).double()
     x = torch.randn(1, 1, 17, 17, dtype=torch.float64)
     y = conv(x)
     assert y.shape[-2:] == (9, 9)
     torch.testing.assert_close(conv(rot(x)), field_roll(rot(y), REGULAR, 4, 2, 1))
     with pytest.raises(ValueError):
         conv(torch.randn(1, 1, 16, 16))
+
+
+def test_replicate_padding_shows_no_border_and_zeros_do():
+    # A flat input (an empty table) through a replicate-padded conv is flat everywhere, border
+    # included; with zeros the border pixels differ from the interior (the step the one-demo pick
+    # net learned to find). A bad padding name is one ValueError.
+    torch.manual_seed(0)
+    x = torch.full((1, 2, 9, 12), -0.56, dtype=torch.float64)
+    flat = EquivariantConv(4, TRIVIAL, 2, REGULAR, 3, 3, padding="replicate").double()(x)
+    torch.testing.assert_close(flat, flat[..., 4:5, 5:6].expand_as(flat), rtol=0, atol=1e-12)
+    zeros = EquivariantConv(4, TRIVIAL, 2, REGULAR, 3, 3, padding="zeros").double()(x)
+    assert (zeros[..., 0, :] - zeros[..., 4, :]).abs().max() > 1e-3
+    torch.testing.assert_close(zeros[..., 1:-1, 1:-1], zeros[..., 4:5, 5:6].expand(1, 12, 7, 10))
+    with pytest.raises(ValueError, match="padding must be one of"):
+        EquivariantConv(4, TRIVIAL, 1, REGULAR, 1, 3, padding="reflect")
 
 
 def test_regular_roll_direction_negative_control():

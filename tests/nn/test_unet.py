@@ -3,6 +3,7 @@
 import pytest
 import torch
 
+from etn.nn.equivariant import PADDINGS
 from etn.nn.unet import EquivariantUNet
 
 SMALL = (2, 2, 3, 3, 4)
@@ -12,17 +13,36 @@ def rot(x, k=1):
     return torch.rot90(x, k, dims=(-2, -1))
 
 
+@pytest.mark.parametrize("padding", PADDINGS)
 @pytest.mark.parametrize(
     "n,quarters,h,w",
     [(4, 1, 64, 64), (4, 1, 65, 65), (4, 1, 32, 48), (8, 1, 32, 32), (6, 2, 64, 48), (6, 2, 33, 33)],
 )
-def test_unet_equivariance(n, quarters, h, w):
+def test_unet_equivariance(n, quarters, h, w, padding):
     torch.manual_seed(0)
-    net = EquivariantUNet(n, 4, 2, SMALL).double()
+    net = EquivariantUNet(n, 4, 2, SMALL, padding=padding).double()
     x = torch.randn(2, 4, h, w, dtype=torch.float64)
     y = net(x)
     assert y.shape == (2, 2, h, w)
     torch.testing.assert_close(net(rot(x, quarters)), rot(y, quarters), rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize("h,w", [(64, 32), (65, 65)])
+def test_replicate_padded_unet_maps_an_empty_table_to_a_flat_output(h, w):
+    # What a pick net sees of the border: with replicate padding nothing (a flat input stays flat
+    # through every level, pooling and upsampling included); with zeros, a frame.
+    torch.manual_seed(0)
+    x = torch.zeros(1, 4, h, w, dtype=torch.float64)
+    x[:, 3] = -0.56  # the table's normalised height
+    for padding, flat in (("replicate", True), ("zeros", False)):
+        net = EquivariantUNet(4, 4, 1, SMALL, padding=padding).double()
+        with torch.no_grad():
+            for m in net.modules():
+                if getattr(m, "bias", None) is not None:
+                    m.bias.normal_()
+            y = net(x)
+        spread = float(y.max() - y.min())
+        assert (spread < 1e-9) == flat, (padding, spread)
 
 
 def test_c6_not_equivariant_to_90_degrees():

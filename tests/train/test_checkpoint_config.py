@@ -73,6 +73,24 @@ def test_config_round_trip_and_differences(tmp_path):
         TrainConfig.from_dict({**c.to_dict(), "bogus": 1})
 
 
+def test_padding_is_saved_with_the_run_and_older_runs_load_as_zero_padded():
+    from etn.agents.registry import build_agent
+    from etn.nn.equivariant import EquivariantConv
+
+    def paddings(config):
+        agent, _ = build_agent(config)
+        return {m.padding for m in agent.modules() if isinstance(m, EquivariantConv)}
+
+    c = TrainConfig(task="block-insertion", data="d", out="o")
+    assert c.padding == "replicate" and paddings(c) == {"replicate"}
+    older = {k: v for k, v in c.to_dict().items() if k != "padding"}  # a run saved before the field
+    assert TrainConfig.from_dict(older).padding == "zeros"
+    assert paddings(TrainConfig.from_dict(older)) == {"zeros"}
+    assert TrainConfig.from_dict(c.to_dict()).differences(TrainConfig.from_dict(older)) == ["padding"]
+    with pytest.raises(ValueError, match="padding must be one of replicate, zeros|padding must be one of zeros"):
+        TrainConfig(task="block-insertion", data="d", out="o", padding="reflect")
+
+
 def test_cosine_schedule_decays_from_lr_to_its_floor_and_fixes_the_run_length():
     from etn.config import COSINE_FLOOR
 

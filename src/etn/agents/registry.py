@@ -123,13 +123,15 @@ def inputs_of(name: str) -> str:
     return spec(name).inputs
 
 
-def build_networks(name: str, size: str = "default") -> dict[str, nn.Module]:
-    """The modules ("pick", "place", maybe "pick_angle") of pick-place agent ``name`` at ``size``."""
+def build_networks(name: str, size: str = "default", padding: str = "replicate") -> dict[str, nn.Module]:
+    """The modules ("pick", "place", maybe "pick_angle") of pick-place agent ``name`` at ``size``;
+    ``padding``: of the equivariant parts' convolutions (``etn.nn.equivariant.PADDINGS``)."""
     s = spec(name)
     if s.kind != "pick-place":
         raise ValueError(f"agent {name!r} is a {s.kind} agent, not a pick/place network combination; "
                          "build it with build_agent")
-    return build_models(s.pick, s.place, gripper=s.gripper, size=size, group_order=s.group_order, goal=s.goal)
+    return build_models(s.pick, s.place, gripper=s.gripper, size=size, group_order=s.group_order, goal=s.goal,
+                        padding=padding)
 
 
 def _pick_place(s: AgentSpec, config) -> tuple[Agent, ActionCoder]:
@@ -139,7 +141,7 @@ def _pick_place(s: AgentSpec, config) -> tuple[Agent, ActionCoder]:
         if gripper_name not in AGENTS:
             raise ValueError(f"agent {name!r} has no parallel-jaw gripper variant")
         name = gripper_name
-    models = build_networks(name, config.size)
+    models = build_networks(name, config.size, config.padding)
     agent = Agent(pick=models["pick"], place=models["place"], angle=models.get("pick_angle"),
                   goal_conditioned=spec(name).goal is not None)
     return agent, ActionCoder.for_networks(models)

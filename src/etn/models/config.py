@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from etn.nn.equivariant import PADDINGS
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -24,6 +26,10 @@ class ModelConfig:
     kernel_size: of all 3x3 equivariant convs; angle_lift_kernel: f_theta's first layer.
     in_channels: trivial input channels of f_p, phi, psi and f_theta: 4 (RGB-D), or 8 for the
         goal-stack agents (o_t || o_g, the goal image's RGB-D after the scene's).
+    padding: what every equivariant conv sees past its input's edge
+        (``etn.nn.equivariant.PADDINGS``): "replicate" (the default: the edge repeated, so the
+        table continues past the image and no border shows) or "zeros" (Ravens' and the
+        authors' choice; ``etn.config.TrainConfig.padding`` says which a run used).
     """
 
     group_order: int = 6
@@ -37,8 +43,11 @@ class ModelConfig:
     kernel_size: int = 3
     angle_lift_kernel: int = 5
     in_channels: int = 4
+    padding: str = "replicate"
 
     def __post_init__(self):
+        if self.padding not in PADDINGS:
+            raise ValueError(f"padding must be one of {PADDINGS}, got {self.padding!r}")
         if self.crop_size % 16:
             raise ValueError(f"crop_size must be a multiple of 16 (U-Net on s+1 pixels), got {self.crop_size}")
         if self.angle_crop_size % 2:

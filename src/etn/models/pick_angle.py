@@ -42,12 +42,13 @@ class EquivariantPickAngle(nn.Module):
         a0, a1, a2 = c.angle_widths
         k = c.kernel_size
         self.radius = c.angle_crop_size // 2
-        self.lift = EquivariantConv(n, TRIVIAL, c.in_channels, QUOTIENT, a0, c.angle_lift_kernel)
+        pad = c.padding
+        self.lift = EquivariantConv(n, TRIVIAL, c.in_channels, QUOTIENT, a0, c.angle_lift_kernel, padding=pad)
         self.blocks = nn.ModuleList(
-            [ResidualBlock(n, a, b, QUOTIENT, k) for a, b in ((a0, a0), (a0, a1), (a1, a2))]
+            [ResidualBlock(n, a, b, QUOTIENT, k, pad) for a, b in ((a0, a0), (a0, a1), (a1, a2))]
         )
-        self.conv = EquivariantConv(n, QUOTIENT, a2, QUOTIENT, a2, k)
-        self.head = EquivariantConv(n, QUOTIENT, a2, QUOTIENT, 1, k)
+        self.conv = EquivariantConv(n, QUOTIENT, a2, QUOTIENT, a2, k, padding=pad)
+        self.head = EquivariantConv(n, QUOTIENT, a2, QUOTIENT, 1, k, padding=pad)
 
     def forward_crop(self, crop: torch.Tensor) -> torch.Tensor:
         """crop (B, C, S, S), S odd (centred on the pick pixel) -> logits (B, m)."""

@@ -49,10 +49,18 @@ REGULAR = "regular"
 QUOTIENT = "quotient"
 KINDS = (TRIVIAL, REGULAR, QUOTIENT)
 
+#: What a convolution sees beyond the edge of its input. ``"zeros"``: zero padding (Ravens'
+#: and the authors' networks). ``"replicate"``: the edge pixel repeated, so a flat table
+#: continues flat past the image edge and the network has no step to find the border by (with
+#: zeros, a one-demo pick net learned to put its mass on the border: docs/CONVERGENCE.md).
+#: Both commute with rotations of the square grid by 90 degrees, so the symmetry stays exact.
+PADDINGS = ("zeros", "replicate")
+
 __all__ = [
     "TRIVIAL",
     "REGULAR",
     "QUOTIENT",
+    "PADDINGS",
     "field_size",
     "EquivariantConv",
     "ResidualBlock",
@@ -160,7 +168,9 @@ class EquivariantConv(nn.Module):
     n: group order of C_n.
     in_kind, out_kind: ``TRIVIAL`` / ``REGULAR`` / ``QUOTIENT``.
     in_fields, out_fields: number of fields.
-    kernel_size: odd; padding is ``kernel_size // 2`` (zeros), so stride 1 keeps H, W.
+    kernel_size: odd; the input is padded by ``kernel_size // 2`` on every side, so stride 1
+        keeps H, W.
+    padding: one of ``PADDINGS``, what the padded border holds (zeros or the edge repeated).
     stride: 1, or 2 on odd-sized inputs (samples the even positions, which a rotation
         of an odd-sized map permutes among themselves, so equivariance stays exact).
     bias: one bias per output field, shared by its channels (the only equivariant choice).
@@ -182,15 +192,18 @@ class EquivariantConv(nn.Module):
         kernel_size: int = 3,
         stride: int = 1,
         bias: bool = True,
+        padding: str = "zeros",
     ):
         super().__init__()
+        if padding not in PADDINGS:
+            raise ValueError(f"padding must be one of {PADDINGS}, got {padding!r}")
         if kernel_size % 2 != 1:
             raise ValueError(f"kernel_size must be odd for exact equivariance, got {kernel_size}")
         if in_fields < 1 or out_fields < 1:
             raise ValueError("in_fields and out_fields must be positive")
         self.n, self.in_kind, self.out_kind = n, in_kind, out_kind
         self.in_fields, self.out_fields = in_fields, out_fields
-        self.kernel_size, self.stride = kernel_size, stride
+        self.kernel_size, self.stride, self.padding = kernel_size, stride, padding
         self.in_size, self.out_size = field_size(in_kind, n), field_size(out_kind, n)
         self.in_channels = in_fields * self.in_size
         self.out_channels = out_fields * self.out_size
@@ -234,12 +247,15 @@ class EquivariantConv(nn.Module):
         bias = None
         if self.bias is not None:
             bias = self.bias.repeat_interleave(self.out_size)
-        return F.conv2d(x, self.filter(), bias, stride=self.stride, padding=self.kernel_size // 2)
+        p = self.kernel_size // 2
+        if self.padding == "replicate" and p:
+            return F.conv2d(F.pad(x, (p, p, p, p), mode="replicate"), self.filter(), bias, stride=self.stride)
+        return F.conv2d(x, self.filter(), bias, stride=self.stride, padding=p)
 
     def extra_repr(self) -> str:
         return (
             f"C{self.n}: {self.in_fields}x{self.in_kind} -> {self.out_fields}x{self.out_kind}, "
-            f"k={self.kernel_size}, stride={self.stride}, basis={self.basis.shape[0]}"
+            f"k={self.kernel_size}, stride={self.stride}, padding={self.padding}, basis={self.basis.shape[0]}"
         )
 
 
@@ -252,12 +268,16 @@ class ResidualBlock(nn.Module):
     quotient fields, hence is equivariant.
     """
 
-    def __init__(self, n: int, in_fields: int, out_fields: int, kind: str = REGULAR, kernel_size: int = 3):
+    def __init__(
+        self, n: int, in_fields: int, out_fields: int, kind: str = REGULAR, kernel_size: int = 3, padding: str = "zeros"
+    ):
         super().__init__()
-        self.conv1 = EquivariantConv(n, kind, in_fields, kind, out_fields, kernel_size)
-        self.conv2 = EquivariantConv(n, kind, out_fields, kind, out_fields, kernel_size)
+        self.conv1 = EquivariantConv(n, kind, in_fields, kind, out_fields, kernel_size, padding=padding)
+        self.conv2 = EquivariantConv(n, kind, out_fields, kind, out_fields, kernel_size, padding=padding)
         self.skip = (
-            nn.Identity() if in_fields == out_fields else EquivariantConv(n, kind, in_fields, kind, out_fields, 1)
+            nn.Identity()
+            if in_fields == out_fields
+            else EquivariantConv(n, kind, in_fields, kind, out_fields, 1, padding=padding)
         )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

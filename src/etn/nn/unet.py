@@ -56,6 +56,7 @@ class EquivariantUNet(nn.Module):
     out_channels: trivial output channels k.
     widths: regular fields per level (w0..w4), see the module docstring.
     kernel_size: of the lifting conv and of the residual convs (odd).
+    padding: of every conv, one of ``etn.nn.equivariant.PADDINGS``.
 
     forward: x (B, in_channels, H, W) float -> (B, out_channels, H, W).
     Equivariance: f(rot90(x, k)) == rot90(f(x), k) whenever 90*k degrees is in C_n.
@@ -68,23 +69,27 @@ class EquivariantUNet(nn.Module):
         out_channels: int = 1,
         widths: tuple[int, int, int, int, int] = (8, 16, 32, 64, 64),
         kernel_size: int = 3,
+        padding: str = "zeros",
     ):
         super().__init__()
         if len(widths) != 5:
             raise ValueError(f"widths must have 5 entries (w0..w4), got {widths}")
         w0, w1, w2, w3, w4 = widths
         self.n, self.in_channels, self.out_channels, self.widths = n, in_channels, out_channels, tuple(widths)
-        self.lift = EquivariantConv(n, TRIVIAL, in_channels, REGULAR, w0, kernel_size)
+        self.lift = EquivariantConv(n, TRIVIAL, in_channels, REGULAR, w0, kernel_size, padding=padding)
         self.enc = nn.ModuleList(
-            [ResidualBlock(n, a, b, REGULAR, kernel_size) for a, b in ((w0, w1), (w1, w2), (w2, w3), (w3, w4))]
+            [
+                ResidualBlock(n, a, b, REGULAR, kernel_size, padding)
+                for a, b in ((w0, w1), (w1, w2), (w2, w3), (w3, w4))
+            ]
         )
         self.dec = nn.ModuleList(
             [
-                ResidualBlock(n, a + b, b, REGULAR, kernel_size)
+                ResidualBlock(n, a + b, b, REGULAR, kernel_size, padding)
                 for a, b in ((w4, w3), (w3, w2), (w2, w1), (w1, w0))
             ]
         )
-        self.head = EquivariantConv(n, REGULAR, w0, TRIVIAL, out_channels, kernel_size)
+        self.head = EquivariantConv(n, REGULAR, w0, TRIVIAL, out_channels, kernel_size, padding=padding)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.dim() != 4 or x.shape[1] != self.in_channels:
