@@ -104,9 +104,15 @@ def test_two_ranks_killed_and_resumed_match_one_process_at_batch_two(bi_demos, t
     first, _ = read_checkpoint(single / "ckpt-0000001.safetensors")
     moved = _rel(_flat(b, "model/"), _flat(first, "model/"))
     assert moved > 1e-3  # the parameters did move in the last step ...
-    assert _rel(_flat(a, "model/"), _flat(b, "model/")) < 2e-4  # ... and the same way in both runs
-    # Adam's moments hold the gradients: averaged over the ranks = the batch-2 gradient
-    assert _rel(_flat(a, "optim/", "/exp_avg"), _flat(b, "optim/", "/exp_avg")) < 1e-3
+    # ... and the same way in both runs. Not bit-equal: the two runs sum float32 terms (e.g. over
+    # the 36 x 320 x 160 place logits) in a different order, and Adam's first steps move every
+    # parameter by about +-lr whatever its gradient's size, so rounding in a near-zero gradient
+    # moves a parameter by a whole step (measured, replicate padding: 4% of the last step; the
+    # networks alone are batch-independent to 5e-7). Summed instead of averaged gradients, or
+    # ranks drawing other samples, differ by ~100%.
+    assert _rel(_flat(a, "model/"), _flat(b, "model/")) < 0.1 * moved
+    # Adam's moments hold the gradients: averaged over the ranks = the batch-2 gradient (measured 2e-3)
+    assert _rel(_flat(a, "optim/", "/exp_avg"), _flat(b, "optim/", "/exp_avg")) < 1e-2
     losses = [[json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()] for run in (ddp, single)]
     assert [r["step"] for r in losses[0]] == [r["step"] for r in losses[1]] == [1, 2]
     for ra, rb in zip(*losses):
