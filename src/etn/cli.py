@@ -11,7 +11,7 @@ from typing import Optional
 
 import typer
 
-from etn.config import DEFAULT_LR
+from etn.config import DEFAULT_LR, TrainConfig
 
 app = typer.Typer(
     help="Equivariant Transporter Networks: learn pick-and-place from a few demonstrations.",
@@ -143,7 +143,7 @@ def train(
                                                        "is >= this (0-1; default: train all --steps)"),
     seed: int = typer.Option(0, help="seed for sampling, augmentation and initialisation"),
     augment: bool = typer.Option(True, help="random SE(2) augmentation"),
-    padding: str = typer.Option("replicate", help="what the equivariant nets' convs see past the image edge: "
+    padding: str = typer.Option(TrainConfig.padding, help="what the equivariant nets' convs see past the image edge: "
                                                   "replicate (the edge repeated) or zeros (Ravens')"),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
     threads: Optional[int] = typer.Option(None, min=1, help="torch intra-op threads (default: torch's, one per core)"),
@@ -158,7 +158,6 @@ def train(
             _fail("--ddp starts the processes itself: leave it out under torchrun (etn.train_ddp)")
         distributed.launch(_command_args(ctx, leave_out=("ddp",)), ddp)
         return
-    from etn.config import TrainConfig
     from etn.train import train as run_training
 
     if threads is not None:
@@ -467,7 +466,6 @@ def quickstart(
     agent: str = typer.Option("equivariant", help="agent"),
 ) -> None:
     """The main job: generate demos, train an agent, evaluate it on unseen seeds."""
-    from etn.config import TrainConfig
     from etn.demos import generate
     from etn.evaluate import evaluate_agent
     from etn.policy import load_agent

@@ -60,7 +60,8 @@ class TrainConfig:
     #: from the task when the run starts (like ``gripper``); 0 for the agents that see images
     state_slots: int = 0
     #: what the equivariant networks' convolutions see past the image edge
-    #: (``etn.nn.equivariant.PADDINGS``): "replicate" by default; "zeros" is Ravens' and the
+    #: (``etn.nn.equivariant.PADDINGS``): ``ModelConfig.padding``'s default, "replicate" (kept
+    #: here as a literal so that this module does not import torch); "zeros" is Ravens' and the
     #: authors' choice, and what every run saved before this field existed used (``from_dict``)
     padding: str = "replicate"
     version: int = field(default=1)

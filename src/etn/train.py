@@ -120,9 +120,10 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
         saved = TrainConfig.load(config_file)
         diff = saved.differences(config)
         if diff:
-            raise ValueError(
-                f"{out} holds a different run (differs in: {', '.join(diff)}); use another --out"
-            )
+            saved_values, asked = saved.to_dict(), config.to_dict()
+            what = ", ".join(f"{k} (saved {saved_values[k]!r}, now {asked[k]!r})" for k in diff)
+            raise ValueError(f"{out} holds a different run (differs in: {what}); use another --out, "
+                             "or the saved values to resume it")
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     agent, coder = build_agent(config)

@@ -39,7 +39,7 @@ def test_a_2x2_grid_with_a_failing_cell_then_its_resume(local_ray, tmp_path, cap
     assert all(c.steps == 1 and c.best_step == 1 and 0 <= c.test_reward <= 1 for c in cells)
     (failure,) = failures
     assert (failure.agent, failure.demos, failure.attempts) == ("transporter", 2, 2)
-    assert "holds a different run (differs in: lr)" in failure.error, failure.error
+    assert "holds a different run (differs in: lr (saved 0.5, now " in failure.error, failure.error
     assert any("transporter/2 demos failed" in line and "retrying" in line for line in lines), lines
     assert lines[0] == "grid: 0 done, 0 running, 0 failed, 4 waiting (of 4)"
     assert lines[-1] == "grid: 3 done, 0 running, 1 failed, 0 waiting (of 4)", lines

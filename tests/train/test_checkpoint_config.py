@@ -81,13 +81,15 @@ def test_padding_is_saved_with_the_run_and_older_runs_load_as_zero_padded():
         agent, _ = build_agent(config)
         return {m.padding for m in agent.modules() if isinstance(m, EquivariantConv)}
 
+    from etn.models.config import ModelConfig
+
     c = TrainConfig(task="block-insertion", data="d", out="o")
-    assert c.padding == "replicate" and paddings(c) == {"replicate"}
+    assert c.padding == ModelConfig().padding == "replicate" and paddings(c) == {"replicate"}
     older = {k: v for k, v in c.to_dict().items() if k != "padding"}  # a run saved before the field
     assert TrainConfig.from_dict(older).padding == "zeros"
     assert paddings(TrainConfig.from_dict(older)) == {"zeros"}
     assert TrainConfig.from_dict(c.to_dict()).differences(TrainConfig.from_dict(older)) == ["padding"]
-    with pytest.raises(ValueError, match="padding must be one of replicate, zeros|padding must be one of zeros"):
+    with pytest.raises(ValueError, match="padding must be one of zeros, replicate, got 'reflect'"):
         TrainConfig(task="block-insertion", data="d", out="o", padding="reflect")
 
 

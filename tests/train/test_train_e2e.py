@@ -73,7 +73,7 @@ def test_killed_run_resumes_and_matches_an_uninterrupted_one(bi_demos, tmp_path)
 def test_a_run_folder_refuses_a_different_run(bi_demos, tmp_path):
     out = tmp_path / "run"
     train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), steps=1), progress=False)
-    with pytest.raises(ValueError, match="differs in: agent"):
+    with pytest.raises(ValueError, match="differs in: agent \\(saved 'equivariant', now 'transporter'\\)"):
         train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), steps=1, agent="transporter"),
               progress=False)
 

@@ -123,9 +123,9 @@ def inputs_of(name: str) -> str:
     return spec(name).inputs
 
 
-def build_networks(name: str, size: str = "default", padding: str = "replicate") -> dict[str, nn.Module]:
+def build_networks(name: str, size: str = "default", padding: str | None = None) -> dict[str, nn.Module]:
     """The modules ("pick", "place", maybe "pick_angle") of pick-place agent ``name`` at ``size``;
-    ``padding``: of the equivariant parts' convolutions (``etn.nn.equivariant.PADDINGS``)."""
+    ``padding``: of the equivariant parts' convolutions (None: ``ModelConfig``'s default)."""
     s = spec(name)
     if s.kind != "pick-place":
         raise ValueError(f"agent {name!r} is a {s.kind} agent, not a pick/place network combination; "

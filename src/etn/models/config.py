@@ -47,7 +47,7 @@ class ModelConfig:
 
     def __post_init__(self):
         if self.padding not in PADDINGS:
-            raise ValueError(f"padding must be one of {PADDINGS}, got {self.padding!r}")
+            raise ValueError(f"padding must be one of {', '.join(PADDINGS)}, got {self.padding!r}")
         if self.crop_size % 16:
             raise ValueError(f"crop_size must be a multiple of 16 (U-Net on s+1 pixels), got {self.crop_size}")
         if self.angle_crop_size % 2:
