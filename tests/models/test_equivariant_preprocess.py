@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from etn.models import EquivariantPick, EquivariantPickAngle, EquivariantPlace, ModelConfig, preprocess
-from etn.models.preprocess import COLOR_MEAN, COLOR_STD, DEPTH_MEAN, DEPTH_STD
+from etn.models import EquivariantPick, EquivariantPickAngle, EquivariantPlace, ModelConfig
+from etn.models.preprocess import COLOR_MEAN, COLOR_STD, DEPTH_MEAN, DEPTH_STD, preprocess
 
 
 def test_preprocess_values_and_layout():

@@ -78,6 +78,24 @@ def test_a_run_folder_refuses_a_different_run(bi_demos, tmp_path):
               progress=False)
 
 
+def test_a_transporter_run_resumes_whatever_the_equivariant_padding(bi_demos, tmp_path):
+    # the setting reaches the equivariant networks only, so an older Transporter run (saved as
+    # zero-padded) resumes under today's default, and keeps its saved value
+    out = tmp_path / "run"
+    train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), steps=1, agent="transporter",
+                      padding="zeros"), progress=False)
+    result = train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), steps=2,
+                               agent="transporter"), progress=False)
+    assert result["resumed_from"] == 1
+    assert TrainConfig.load(out / "config.json").padding == "zeros"
+    # an equivariant run is another model under the other padding: refused
+    equivariant = tmp_path / "eq"
+    train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(equivariant), steps=1, padding="zeros"),
+          progress=False)
+    with pytest.raises(ValueError, match="differs in: padding \\(saved 'zeros', now 'replicate'\\)"):
+        train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(equivariant), steps=1), progress=False)
+
+
 def test_more_demos_than_stored_is_a_clear_error(bi_demos, tmp_path):
     with pytest.raises(ValueError, match="holds 1 episodes, but 5 were requested"):
         train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(tmp_path / "r"), demos=5),

@@ -123,6 +123,13 @@ def inputs_of(name: str) -> str:
     return spec(name).inputs
 
 
+def uses_padding(name: str) -> bool:
+    """Whether ``TrainConfig.padding`` reaches agent ``name``'s networks: only the equivariant
+    parts take it (the Transporter parts zero-pad, as in Ravens; the other kinds have none)."""
+    s = spec(name)
+    return s.kind == "pick-place" and "equivariant" in (s.pick, s.place)
+
+
 def build_networks(name: str, size: str = "default", padding: str | None = None) -> dict[str, nn.Module]:
     """The modules ("pick", "place", maybe "pick_angle") of pick-place agent ``name`` at ``size``;
     ``padding``: of the equivariant parts' convolutions (None: ``ModelConfig``'s default)."""
