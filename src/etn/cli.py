@@ -145,6 +145,9 @@ def train(
     augment: bool = typer.Option(True, help="random SE(2) augmentation"),
     padding: str = typer.Option(TrainConfig.padding, help="what the equivariant nets' convs see past the image edge: "
                                                   "replicate (the edge repeated) or zeros (Ravens')"),
+    place_border: str = typer.Option(TrainConfig.place_border, help="where the equivariant place pads the scene by "
+                                     "the crop radius: input (phi on the padded scene, the authors') or features "
+                                     "(phi on the scene, its features padded: faster)"),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
     threads: Optional[int] = typer.Option(None, min=1, help="torch intra-op threads (default: torch's, one per core)"),
     ddp: int = typer.Option(0, min=0, help="data-parallel training in N processes on this machine (torchrun; gloo "
@@ -169,7 +172,7 @@ def train(
             task=task, data=str(data), out=str(out), agent=agent, size=size, demos=demos, steps=steps,
             batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, augment=augment, seed=seed, device=device,
             eval_every=eval_every, eval_episodes=eval_episodes, save_every=save_every, eval_workers=eval_workers,
-            stop_at=stop_at, padding=padding,
+            stop_at=stop_at, padding=padding, place_border=place_border,
         )
         result = run_training(config)
     except ValueError as err:
@@ -401,6 +404,8 @@ def bench_converge(
     size: str = typer.Option("lite", help="network size"),
     lr: float = typer.Option(DEFAULT_LR, help="Adam learning rate"),
     root: Path = typer.Option(Path("bench-converge"), help="folder for demos and runs"),
+    place_border: str = typer.Option(TrainConfig.place_border, help="the equivariant place's border (etn train "
+                                     "--place-border; a root holds one setting: a resume with the other is refused)"),
     plot: Optional[Path] = typer.Option(None, help="write the figure (PNG) here"),
     stored: bool = typer.Option(False, "--stored", help="only print (and plot) the points already under --root"),
     device: str = typer.Option("auto"),
@@ -417,7 +422,7 @@ def bench_converge(
             points = converge.run(
                 tasks.split(","), _ints(demos, "demos"), agents.split(","), _ints(steps, "steps"),
                 _ints(seeds, "seeds"), test_episodes=test_episodes, root=root, size=size, lr=lr, device=device,
-                workers=workers,
+                workers=workers, place_border=place_border,
             )
         if plot is not None:
             converge.plot(points, plot)

@@ -64,6 +64,10 @@ class TrainConfig:
     #: here as a literal so that this module does not import torch); "zeros" is Ravens' and the
     #: authors' choice, and what every run saved before this field existed used (``from_dict``)
     padding: str = "replicate"
+    #: where the equivariant place pads the scene by the crop radius
+    #: (``etn.models.config.PLACE_BORDERS``): ``ModelConfig.place_border``'s default, "input"
+    #: (as every run saved before this field existed did, ``from_dict``), or "features"
+    place_border: str = "input"
     version: int = field(default=1)
 
     #: fields that may differ when a run is resumed (they do not change the model or data)
@@ -83,6 +87,10 @@ class TrainConfig:
 
         if self.padding not in PADDINGS:
             raise ValueError(f"padding must be one of {', '.join(PADDINGS)}, got {self.padding!r}")
+        from etn.models.config import PLACE_BORDERS
+
+        if self.place_border not in PLACE_BORDERS:
+            raise ValueError(f"place_border must be one of {', '.join(PLACE_BORDERS)}, got {self.place_border!r}")
 
     def lr_at(self, step: int) -> float:
         """Adam's learning rate for SGD step ``step`` (1-based) of this run."""
@@ -100,6 +108,7 @@ class TrainConfig:
         data = {k: v for k, v in data.items() if k not in cls.LEGACY_FIELDS}
         # Runs saved before the padding was a setting zero-padded their networks.
         data.setdefault("padding", "zeros")
+        data.setdefault("place_border", "input")
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - names)
         if unknown:

@@ -25,7 +25,7 @@ import torch
 from tqdm import tqdm
 
 from etn import distributed
-from etn.agents.registry import build_agent, inputs_of, uses_padding
+from etn.agents.registry import build_agent, inputs_of, unused_settings
 from etn.checkpoint import checkpoint_name, latest_valid_checkpoint, load_checkpoint, save_checkpoint
 from etn.config import TrainConfig, resolve_device
 from etn.data.dataset import DemoDataset
@@ -118,8 +118,8 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     config_file = config_path(out)
     if config_file.exists():
         saved = TrainConfig.load(config_file)
-        if not uses_padding(config.agent):
-            config.padding = saved.padding  # a setting this agent's networks never see
+        for name in unused_settings(config.agent):  # settings this agent's networks never see
+            setattr(config, name, getattr(saved, name))
         diff = saved.differences(config)
         if diff:
             saved_values, asked = saved.to_dict(), config.to_dict()

@@ -17,10 +17,11 @@ def rot(x, k=1):
     return torch.rot90(x, k, dims=(-2, -1))
 
 
-@pytest.fixture(scope="module")
-def setup():
+@pytest.fixture(scope="module", params=["input", "features"])
+def setup(request):
+    """Proposition 2 must hold wherever the scene is padded by the crop radius (place_border)."""
     torch.manual_seed(0)
-    model = EquivariantPlace(CFG).double()
+    model = EquivariantPlace(CFG.replace(place_border=request.param)).double()
     obs = torch.randn(2, 4, 32, 48, dtype=torch.float64)  # non-square: rot90 changes the shape
     crop = torch.randn(2, 4, 17, 17, dtype=torch.float64)
     with torch.no_grad():
@@ -49,6 +50,23 @@ def test_proposition_2(setup, g1, g2):
         # -9 differ unless g2 - g1 is a half turn)
         wrong = torch.roll(rot(base, g2), -9 * (g2 - g1), dims=1)
         assert (lhs - wrong).abs().max() > 1e-3 * base.abs().max()
+
+
+def test_place_border_features_runs_phi_on_the_scene_alone_and_pads_its_features():
+    torch.manual_seed(0)
+    model = EquivariantPlace(CFG.replace(place_border="features")).double()
+    obs = torch.randn(1, 4, 32, 48, dtype=torch.float64)
+    seen = []
+    model.phi.register_forward_hook(lambda module, args, out: seen.append(args[0].shape[-2:]))
+    with torch.no_grad():
+        features = model.scene_features(obs)
+    r = CFG.crop_size // 2
+    assert seen == [(32, 48)] and features.shape[-2:] == (32 + 2 * r, 48 + 2 * r)
+    frame = features.clone()
+    frame[..., r:-r, r:-r] = 0
+    assert features[..., r:-r, r:-r].abs().min() > 0 and frame.abs().max() == 0  # phi's map, then a frame of zeros
+    with pytest.raises(ValueError, match="place_border must be one of input, features, got 'edge'"):
+        ModelConfig(place_border="edge")
 
 
 def test_non_equivariant_psi_breaks_proposition_2(setup):

@@ -93,6 +93,25 @@ def test_padding_is_saved_with_the_run_and_older_runs_load_as_zero_padded():
         TrainConfig(task="block-insertion", data="d", out="o", padding="reflect")
 
 
+def test_place_border_is_saved_with_the_run_and_reaches_the_equivariant_place():
+    from etn.agents.registry import build_agent
+    from etn.models.config import ModelConfig
+    from etn.models.place import EquivariantPlace
+
+    def borders(config):
+        agent, _ = build_agent(config)
+        return {m.place_border for m in agent.modules() if isinstance(m, EquivariantPlace)}
+
+    c = TrainConfig(task="block-insertion", data="d", out="o")
+    assert c.place_border == ModelConfig().place_border == "input" and borders(c) == {"input"}
+    faster = TrainConfig.from_dict({**c.to_dict(), "place_border": "features"})
+    assert borders(faster) == {"features"} and c.differences(faster) == ["place_border"]
+    older = {k: v for k, v in c.to_dict().items() if k != "place_border"}  # a run saved before the field
+    assert TrainConfig.from_dict(older).place_border == "input"
+    with pytest.raises(ValueError, match="place_border must be one of input, features, got 'edge'"):
+        TrainConfig(task="block-insertion", data="d", out="o", place_border="edge")
+
+
 def test_cosine_schedule_decays_from_lr_to_its_floor_and_fixes_the_run_length():
     from etn.config import COSINE_FLOOR
 

@@ -78,16 +78,17 @@ def test_a_run_folder_refuses_a_different_run(bi_demos, tmp_path):
               progress=False)
 
 
-def test_a_transporter_run_resumes_whatever_the_equivariant_padding(bi_demos, tmp_path):
-    # the setting reaches the equivariant networks only, so an older Transporter run (saved as
-    # zero-padded) resumes under today's default, and keeps its saved value
+def test_a_transporter_run_resumes_whatever_the_equivariant_settings(bi_demos, tmp_path):
+    # the settings reach the equivariant networks only, so an older Transporter run (saved as
+    # zero-padded) resumes under today's defaults, and keeps its saved values
     out = tmp_path / "run"
     train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), steps=1, agent="transporter",
-                      padding="zeros"), progress=False)
+                      padding="zeros", place_border="features"), progress=False)
     result = train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), steps=2,
                                agent="transporter"), progress=False)
     assert result["resumed_from"] == 1
-    assert TrainConfig.load(out / "config.json").padding == "zeros"
+    saved = TrainConfig.load(out / "config.json")
+    assert (saved.padding, saved.place_border) == ("zeros", "features")
     # an equivariant run is another model under the other padding: refused
     equivariant = tmp_path / "eq"
     train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(equivariant), steps=1, padding="zeros"),

@@ -123,22 +123,31 @@ def inputs_of(name: str) -> str:
     return spec(name).inputs
 
 
-def uses_padding(name: str) -> bool:
-    """Whether ``TrainConfig.padding`` reaches agent ``name``'s networks: only the equivariant
-    parts take it (the Transporter parts zero-pad, as in Ravens; the other kinds have none)."""
+def unused_settings(name: str) -> tuple[str, ...]:
+    """The equivariant networks' ``TrainConfig`` settings that agent ``name``'s networks never
+    see: "padding" reaches only equivariant parts (the Transporter parts zero-pad, as in Ravens;
+    the other kinds have none), "place_border" only an equivariant place."""
     s = spec(name)
-    return s.kind == "pick-place" and "equivariant" in (s.pick, s.place)
+    pick_place = s.kind == "pick-place"
+    unused = []
+    if not (pick_place and "equivariant" in (s.pick, s.place)):
+        unused.append("padding")
+    if not (pick_place and s.place == "equivariant"):
+        unused.append("place_border")
+    return tuple(unused)
 
 
-def build_networks(name: str, size: str = "default", padding: str | None = None) -> dict[str, nn.Module]:
+def build_networks(name: str, size: str = "default", padding: str | None = None,
+                   place_border: str | None = None) -> dict[str, nn.Module]:
     """The modules ("pick", "place", maybe "pick_angle") of pick-place agent ``name`` at ``size``;
-    ``padding``: of the equivariant parts' convolutions (None: ``ModelConfig``'s default)."""
+    ``padding``, ``place_border``: the equivariant parts' ``ModelConfig`` fields (None: its
+    defaults)."""
     s = spec(name)
     if s.kind != "pick-place":
         raise ValueError(f"agent {name!r} is a {s.kind} agent, not a pick/place network combination; "
                          "build it with build_agent")
     return build_models(s.pick, s.place, gripper=s.gripper, size=size, group_order=s.group_order, goal=s.goal,
-                        padding=padding)
+                        padding=padding, place_border=place_border)
 
 
 def _pick_place(s: AgentSpec, config) -> tuple[Agent, ActionCoder]:
@@ -148,7 +157,7 @@ def _pick_place(s: AgentSpec, config) -> tuple[Agent, ActionCoder]:
         if gripper_name not in AGENTS:
             raise ValueError(f"agent {name!r} has no parallel-jaw gripper variant")
         name = gripper_name
-    models = build_networks(name, config.size, config.padding)
+    models = build_networks(name, config.size, config.padding, config.place_border)
     agent = Agent(pick=models["pick"], place=models["place"], angle=models.get("pick_angle"),
                   goal_conditioned=spec(name).goal is not None)
     return agent, ActionCoder.for_networks(models)

@@ -72,8 +72,10 @@ def run(
     device: str = "auto",
     workers: int = 1,
     progress: bool = True,
+    place_border: str = TrainConfig.place_border,
 ) -> list[ConvergePoint]:
-    """Train and evaluate the grid; returns every point (cached ones included)."""
+    """Train and evaluate the grid; returns every point (cached ones included). ``place_border``:
+    ``TrainConfig.place_border`` of every run."""
     from etn.bench.learn import ensure_demos
     from etn.evaluate import evaluate_agent
     from etn.policy import load_agent
@@ -101,7 +103,7 @@ def run(
                                 config = TrainConfig(
                                     task=task, data=str(data), out=str(out), agent=agent, size=size, demos=n,
                                     steps=step, batch_size=batch_size, lr=lr, seed=seed, device=device,
-                                    save_every=step,
+                                    save_every=step, place_border=place_border,
                                 )
                                 summary = train(config, progress=progress)
                                 # training time from step 0: this call's loop plus the earlier points'

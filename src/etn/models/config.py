@@ -7,6 +7,9 @@ from dataclasses import dataclass
 
 from etn.nn.equivariant import PADDINGS
 
+#: Where the place model pads the scene by the crop radius (``ModelConfig.place_border``).
+PLACE_BORDERS = ("input", "features")
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -30,6 +33,12 @@ class ModelConfig:
         (``etn.nn.equivariant.PADDINGS``): "replicate" (the default: the edge repeated, so the
         table continues past the image and no border shows) or "zeros" (Ravens' and the
         authors' choice; ``etn.config.TrainConfig.padding`` says which a run used).
+    place_border: how phi's map gets the crop radius r of border that a valid correlation
+        with psi's kernels needs (``PLACE_BORDERS``): "input" (the default: phi runs on the
+        scene padded by r, phi(pad(o)), as the authors and Ravens do) or "features" (phi runs
+        on the scene alone and its features are zero-padded, pad(phi(o)): the same
+        equivariance, about 40% fewer pixels through phi, and kernels reaching past the
+        workspace meet zeros instead of features of a made-up frame).
     """
 
     group_order: int = 6
@@ -44,10 +53,13 @@ class ModelConfig:
     angle_lift_kernel: int = 5
     in_channels: int = 4
     padding: str = "replicate"
+    place_border: str = "input"
 
     def __post_init__(self):
         if self.padding not in PADDINGS:
             raise ValueError(f"padding must be one of {', '.join(PADDINGS)}, got {self.padding!r}")
+        if self.place_border not in PLACE_BORDERS:
+            raise ValueError(f"place_border must be one of {', '.join(PLACE_BORDERS)}, got {self.place_border!r}")
         if self.crop_size % 16:
             raise ValueError(f"crop_size must be a multiple of 16 (U-Net on s+1 pixels), got {self.crop_size}")
         if self.angle_crop_size % 2:

@@ -1,4 +1,4 @@
-"""Equivariant place model: logits = R_n(psi(c)) * phi(pad(o)) (cross-correlation)."""
+"""Equivariant place model: logits = R_n(psi(c)) * phi(pad(o)) (cross-correlation; or pad(phi(o)))."""
 
 from __future__ import annotations
 
@@ -27,7 +27,8 @@ class EquivariantPlace(nn.Module):
 
     Computation (r = crop_size / 2, S = 2r + 1):
       c   = crop_around(obs, pick_uv, r)             (B, C, S, S), centred on the pick pixel
-      phi(pad(obs, r))                               (B, k, H+2r, W+2r)
+      phi(pad(obs, r))                               (B, k, H+2r, W+2r); with
+                                                     config.place_border "features": pad(phi(obs), r)
       Psi = lift(disk * psi(c), R)                   (B, R, k, S, S), rotations +2*pi*i/R
       logits = correlate(phi, Psi) / sqrt(k * S^2)   (B, R, H, W) -- valid correlation of a
                (H+2r)-map with an S-kernel has exactly H rows, kernel centre over pixel u.
@@ -51,6 +52,7 @@ class EquivariantPlace(nn.Module):
         c = self.config
         self.radius = c.crop_size // 2
         self.n_rotations = c.n_rotations
+        self.place_border = c.place_border
         self.phi = EquivariantUNet(c.group_order, c.in_channels, c.place_channels, c.unet_widths, c.kernel_size, c.padding)
         self.psi = EquivariantUNet(c.group_order, c.in_channels, c.place_channels, c.unet_widths, c.kernel_size, c.padding)
         side = 2 * self.radius + 1
@@ -70,8 +72,11 @@ class EquivariantPlace(nn.Module):
         return lift(self.psi(crop) * self.disk, self.n_rotations)
 
     def scene_features(self, obs: torch.Tensor) -> torch.Tensor:
-        """phi(pad(o)): (B, C, H, W) -> (B, k, H + 2r, W + 2r)."""
+        """phi(pad(o)) or pad(phi(o)) (``ModelConfig.place_border``): (B, C, H, W) -> (B, k, H + 2r, W + 2r).
+        Both pads are zeros and commute with rot90, so either keeps phi's equivariance."""
         r = self.radius
+        if self.place_border == "features":
+            return F.pad(self.phi(obs), (r, r, r, r))
         return self.phi(F.pad(obs, (r, r, r, r)))
 
     def place_logits_from_crop(self, obs: torch.Tensor, crop: torch.Tensor) -> torch.Tensor:
