@@ -407,6 +407,9 @@ def bench_converge(
     place_border: str = typer.Option(TrainConfig.place_border, help="the equivariant place's border (etn train "
                                      "--place-border; a root holds one setting: a resume with the other is refused)"),
     plot: Optional[Path] = typer.Option(None, help="write the figure (PNG) here"),
+    best: bool = typer.Option(False, "--best", help="also print each curve's best step and its score at --at-step "
+                                                    "(the paper's group-size table layout)"),
+    at_step: Optional[int] = typer.Option(None, min=1, help="the fixed step of --best (default: the largest)"),
     stored: bool = typer.Option(False, "--stored", help="only print (and plot) the points already under --root"),
     device: str = typer.Option("auto"),
     workers: int = typer.Option(1, min=1, help="processes for demo generation"),
@@ -426,6 +429,8 @@ def bench_converge(
             )
         if plot is not None:
             converge.plot(points, plot)
+        if best:
+            converge.print_best_table(points, at_step)
     except ValueError as err:
         _fail(str(err))
     summary = converge.summarize(points)

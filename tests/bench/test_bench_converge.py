@@ -43,3 +43,33 @@ def test_summary_mean_and_std_over_seeds():
 def test_bad_steps_are_refused(tmp_path):
     with pytest.raises(ValueError, match="positive"):
         converge.run(["block-insertion"], [1], ["equivariant"], [0, 10], [0], root=tmp_path)
+
+
+def test_best_points_take_the_earliest_best_step_and_the_fixed_step(capsys):
+    def point(agent, seed, step, reward):
+        return converge.ConvergePoint("block-insertion", 1, agent, seed, step, reward, reward, 10, 1.0)
+
+    pts = [point("equivariant", 0, 250, 0.5), point("equivariant", 0, 500, 0.9), point("equivariant", 0, 750, 0.9),
+           point("equivariant", 0, 1000, 0.7), point("equivariant-c4", 0, 250, 1.0),
+           point("equivariant-c4", 1, 250, 0.6), point("equivariant-c4", 0, 500, 0.8),
+           point("equivariant-c4", 1, 500, 0.9)]
+    best = {b.agent: b for b in converge.best_points(pts)}
+    # ties go to the earliest step; the fixed step defaults to the largest evaluated
+    assert (best["equivariant"].best, best["equivariant"].best_step) == (0.9, 500)
+    assert (best["equivariant"].at_step, best["equivariant"].at) == (1000, 0.7)
+    # seeds are averaged before the best is taken: C4 is 0.8 at 250 and 0.85 at 500
+    assert (best["equivariant-c4"].best_step, best["equivariant-c4"].at_step) == (500, 500)
+    assert best["equivariant-c4"].best == pytest.approx(0.85)
+    fixed = {b.agent: b for b in converge.best_points(pts, at_step=1000)}
+    assert fixed["equivariant-c4"].at is None  # not evaluated there
+    converge.print_best_table(pts, at_step=1000)
+    out = capsys.readouterr().out
+    assert "100 / 1k / 100" in out  # the paper's C6 block-insertion, 1 demo, beside ours
+
+
+def test_group_size_values_are_the_papers_table():
+    from etn.bench.paper import group_size_value
+
+    assert group_size_value("manipulating-rope", "equivariant-c8", 10) == (79.9, 5000, 43.2)
+    assert group_size_value("block-insertion", "equivariant-c4", 1) == (100.0, 4000, 92.0)
+    assert group_size_value("block-insertion", "transporter", 1) is None

@@ -162,6 +162,58 @@ def summarize(points: list[ConvergePoint]) -> dict:
     return out
 
 
+@dataclass(frozen=True)
+class BestPoint:
+    """A curve's best step (the paper's protocol: the highest test score over the evaluated
+    checkpoints, ties to the earliest) and its score at a fixed step; rewards are means over
+    the training seeds, in [0, 1]."""
+
+    task: str
+    demos: int
+    agent: str
+    best: float
+    best_step: int
+    at_step: int
+    at: float | None  # None: that step was not evaluated
+
+
+def best_points(points: list[ConvergePoint], at_step: int | None = None) -> list[BestPoint]:
+    """One ``BestPoint`` per (task, demos, agent); ``at_step``: default the largest step evaluated."""
+    out = []
+    for (task, n, agent), by_step in summarize(points).items():
+        fixed = max(by_step) if at_step is None else at_step
+        best_step = max(sorted(by_step), key=lambda s: by_step[s][0])  # max keeps the first (earliest) tie
+        at = by_step[fixed][0] if fixed in by_step else None
+        out.append(BestPoint(task, n, agent, by_step[best_step][0], best_step, fixed, at))
+    return out
+
+
+def print_best_table(points: list[ConvergePoint], at_step: int | None = None) -> list[BestPoint]:
+    """The layout of the paper's group-size table: best success, its step, success at a fixed
+    step, beside the published values where the paper has them (``paper.group_size_value``;
+    the paper's fixed step is 1000, its evaluations every 1000 steps)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from etn.bench.paper import group_size_value
+
+    rows = best_points(points, at_step)
+    table = Table(title="Best success over the evaluated steps (mean over training seeds, %), its step, "
+                        "and the success at a fixed step; paper: best / step / at 1k steps")
+    for name in ("task", "demos", "agent", "best", "best at step", "fixed step", "at fixed step", "paper"):
+        table.add_column(name, justify="right" if name not in ("task", "agent") else "left")
+    for r in rows:
+        paper = group_size_value(r.task, r.agent, r.demos)
+        table.add_row(r.task, str(r.demos), r.agent, f"{100 * r.best:.1f}", str(r.best_step), str(r.at_step),
+                      "" if r.at is None else f"{100 * r.at:.1f}",
+                      "" if paper is None else f"{paper[0]:g} / {paper[1] // 1000}k / {paper[2]:g}")
+    console = Console()
+    if not console.is_terminal:
+        console = Console(width=170)
+    console.print(table)
+    return rows
+
+
 def print_table(points: list[ConvergePoint]) -> None:
     """Rows: task / demos / agent; columns: SGD steps; entries: mean ± std success (%) over seeds."""
     from rich.console import Console

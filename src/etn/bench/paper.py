@@ -8,6 +8,7 @@ episodes of the best checkpoint) at 1, 10, 100 and 1000 demonstrations (1, 10 an
 parallel-jaw and goal tables), keyed by our task and agent names.
 
 ``paper_value(task, agent, demos)`` is the one lookup; ``None`` where the papers have no number.
+``group_size_value(task, agent, demos)``: the row of Huang et al.'s group-size ablation table.
 """
 
 from __future__ import annotations
@@ -105,6 +106,36 @@ _GOAL = {
     "goal-cable-align": {"equivariant-goal-stack": (74.9, 89.4, 92.6), "transporter-goal-stack": (49.5, 78.7, 88.7),
                          "transporter-goal-split": (52.5, 84.4, 92.1)},
 }
+
+# Huang et al.'s "group size" table (C4 / C6 / C8 intermediate layers, light model, evaluated on 100
+# test episodes every 1k steps): task -> demos -> agent -> (best success, SGD step of the best,
+# success after 1k steps)
+_GROUP_SIZE = {
+    "block-insertion": {
+        1: {"equivariant-c4": (100, 4000, 92.0), "equivariant": (100, 1000, 100), "equivariant-c8": (100, 1000, 100)},
+        10: {"equivariant-c4": (100, 1000, 100), "equivariant": (100, 1000, 100), "equivariant-c8": (100, 1000, 100)},
+    },
+    "packing-boxes": {
+        1: {"equivariant-c4": (98.3, 6000, 87.7), "equivariant": (99.6, 5000, 94.1),
+            "equivariant-c8": (98.2, 6000, 97.2)},
+        10: {"equivariant-c4": (99.4, 2000, 99.2), "equivariant": (99.8, 8000, 97.2),
+             "equivariant-c8": (99.4, 6000, 98.8)},
+    },
+    "manipulating-rope": {
+        1: {"equivariant-c4": (47.0, 6000, 28.0), "equivariant": (50.7, 7000, 39.0),
+            "equivariant-c8": (40.2, 7000, 12.3)},
+        10: {"equivariant-c4": (81.0, 1000, 81.0), "equivariant": (83.9, 4000, 70.9),
+             "equivariant-c8": (79.9, 5000, 43.2)},
+    },
+}
+
+
+def group_size_value(task: str, agent: str, demos: int) -> tuple[float, int, float] | None:
+    """Huang et al.'s group-size ablation (agents ``equivariant-c4``, ``equivariant`` (C6),
+    ``equivariant-c8``): (best success %, its SGD step, success % after 1000 steps), or None."""
+    row = _GROUP_SIZE.get(task, {}).get(demos, {}).get(agent)
+    return None if row is None else (float(row[0]), int(row[1]), float(row[2]))
+
 
 #: Ravens-10 in the order of the paper's Table 1.
 RAVENS_10 = tuple(_TABLE1)
