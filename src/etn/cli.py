@@ -331,6 +331,8 @@ def bench_learn(
                                       help="run every cell as a Ray task: 'local' starts Ray on this machine, "
                                            "else a cluster address (auto, HOST:6379, ray://HOST:10001; --root "
                                            "on a file system all nodes see); needs Ray, the optional 'ray' extra"),
+    place_border: str = typer.Option(TrainConfig.place_border, help="the equivariant place's border (etn train "
+                                     "--place-border); other than the default, cells get their own run folders"),
     record: Optional[Path] = typer.Option(None, help="append each finished cell (settings, test score, validation "
                                                      "curve, commit) as a JSON line to this file; "
                                                      "`etn bench report` reads it"),
@@ -345,7 +347,7 @@ def bench_learn(
         grid = dict(tasks=tasks.split(","), demos=_ints(demos, "demos"), agents=agents.split(","), steps=steps,
                     eval_every=eval_every, eval_episodes=eval_episodes, root=root, batch_size=batch_size, size=size,
                     seed=seed, device=device, lr=lr, lr_schedule=lr_schedule, eval_workers=eval_workers,
-                    stop_at=1.0 if early_stop else None)
+                    stop_at=1.0 if early_stop else None, place_border=place_border)
         if ray is None:
             cells = learn.run(**grid, test_episodes=test_episodes, workers=workers, record=record)
         else:

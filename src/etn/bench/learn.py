@@ -84,6 +84,7 @@ def grid(
     lr_schedule: str = "constant",
     eval_workers: int = 1,
     stop_at: float | None = 1.0,
+    place_border: str = TrainConfig.place_border,
 ) -> list[TrainConfig]:
     """The cells of the benchmark, one ``TrainConfig`` each, task by task (the table's order).
 
@@ -92,6 +93,7 @@ def grid(
     ``ValueError`` naming the valid ones, before anything runs. ``stop_at`` (``TrainConfig``):
     by default a cell stops at its first perfect validation score, which its best checkpoint
     would be anyway (ties go to the earliest); None trains every cell for all ``steps``.
+    ``place_border``: ``TrainConfig.place_border`` of every cell.
     """
     from etn.agents.registry import spec
     from etn.tasks.registry import task_class
@@ -103,12 +105,14 @@ def grid(
     root = Path(root)
     # runs with other settings than the defaults get their own folders
     settings = ("" if lr == DEFAULT_LR else f"-lr{lr:g}") + ("" if lr_schedule == "constant" else f"-{lr_schedule}")
+    settings += "" if place_border == TrainConfig.place_border else f"-border-{place_border}"
     return [
         TrainConfig(
             task=task, data=str(demo_folder(root, task)), agent=agent, size=size, demos=n, steps=steps,
             out=str(root / "runs" / f"{task}-{agent}-{n}demos-{steps}steps-s{seed}{settings}"),
             batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, seed=seed, device=device,
             eval_every=eval_every, eval_episodes=eval_episodes, eval_workers=eval_workers, stop_at=stop_at,
+            place_border=place_border,
         )
         for task in tasks for n in demos for agent in agents
     ]
@@ -123,8 +127,9 @@ def cell_record(config: TrainConfig, cell: LearnCell, test_episodes: int) -> dic
     """``cell`` of ``config`` as a learn record (``etn.bench.report``: settings, test score, validation curve)."""
     from etn.run import eval_curve
 
+    extra = {} if config.place_border == TrainConfig.place_border else {"place_border": config.place_border}
     return {
-        "task": cell.task, "agent": cell.agent, "demos": cell.demos, "steps": cell.steps,
+        **extra, "task": cell.task, "agent": cell.agent, "demos": cell.demos, "steps": cell.steps,
         "batch_size": config.batch_size, "lr": config.lr, "size": config.size, "seed": config.seed,
         "test_reward": round(100 * cell.test_reward, 1), "test_solved": round(100 * cell.test_solved, 1),
         "test_episodes": test_episodes, "best_step": cell.best_step,
@@ -189,6 +194,7 @@ def run(
     eval_workers: int = 1,
     record: str | Path | None = None,
     stop_at: float | None = 1.0,
+    place_border: str = TrainConfig.place_border,
 ) -> list[LearnCell]:
     """Every cell of the grid in this process, one after another (``etn.bench.ray_grid``: on Ray).
 
@@ -197,7 +203,7 @@ def run(
     already (``keep_record``; the format: ``etn.bench.report``).
     """
     configs = grid(tasks, demos, agents, steps, eval_every, eval_episodes, root, batch_size, size, seed, device,
-                   lr, lr_schedule, eval_workers, stop_at)
+                   lr, lr_schedule, eval_workers, stop_at, place_border)
     cells: list[LearnCell] = []
     for task in tasks:
         mine = [c for c in configs if c.task == task]

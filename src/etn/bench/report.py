@@ -33,9 +33,11 @@ from pathlib import Path
 from etn.bench.paper import SOURCES, paper_value, task_order
 
 REQUIRED = ("task", "agent", "demos", "steps", "test_reward", "test_episodes", "best_step")
-OPTIONAL = ("batch_size", "lr", "size", "seed", "test_solved", "validation", "train_minutes", "commit")
+#: place_border is written only when a cell's differs from ``TrainConfig.place_border`` (None: the default)
+OPTIONAL = ("batch_size", "lr", "size", "seed", "test_solved", "validation", "train_minutes", "commit",
+            "place_border")
 #: The fields that say which measurement a record is (a later record with the same ones replaces it).
-IDENTITY = ("task", "agent", "demos", "steps", "batch_size", "lr", "size", "seed")
+IDENTITY = ("task", "agent", "demos", "steps", "batch_size", "lr", "size", "seed", "place_border")
 
 
 def source_commit() -> str | None:
