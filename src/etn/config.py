@@ -65,9 +65,10 @@ class TrainConfig:
     #: authors' choice, and what every run saved before this field existed used (``from_dict``)
     padding: str = "replicate"
     #: where the equivariant place pads the scene by the crop radius
-    #: (``etn.models.config.PLACE_BORDERS``): ``ModelConfig.place_border``'s default, "input"
-    #: (as every run saved before this field existed did, ``from_dict``), or "features"
-    place_border: str = "input"
+    #: (``etn.models.config.PLACE_BORDERS``): ``ModelConfig.place_border``'s default, "features"
+    #: (its features), or "input" (phi on the padded scene: what every run saved before this
+    #: field existed did, ``from_dict``)
+    place_border: str = "features"
     version: int = field(default=1)
 
     #: fields that may differ when a run is resumed (they do not change the model or data)

@@ -41,12 +41,12 @@ def test_a_place_border_other_than_the_default_is_its_own_cell_and_record(tmp_pa
 
     (default,) = learn.grid(["block-insertion"], [1], ["equivariant"], 10, 5, 1, root=tmp_path)
     (other,) = learn.grid(["block-insertion"], [1], ["equivariant"], 10, 5, 1, root=tmp_path,
-                          place_border="features")
-    assert other.place_border == "features" and default.place_border == "input"
-    assert other.out == default.out + "-border-features"
+                          place_border="input")
+    assert other.place_border == "input" and default.place_border == "features"
+    assert other.out == default.out + "-border-input"
     cell = learn.LearnCell("block-insertion", "equivariant", 1, 10, 1.0, 1.0, 10, 1.0, 5.0, None)
     old, new = learn.cell_record(default, cell, 1), learn.cell_record(other, cell, 1)
-    assert "place_border" not in old and new["place_border"] == "features"
+    assert "place_border" not in old and new["place_border"] == "input"
     path = tmp_path / "cells.jsonl"
     path.write_text("".join(json.dumps(r) + "\n" for r in (old, new)))
     assert len(report.load_records(path)) == 2  # neither replaces the other

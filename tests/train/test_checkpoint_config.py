@@ -103,11 +103,11 @@ def test_place_border_is_saved_with_the_run_and_reaches_the_equivariant_place():
         return {m.place_border for m in agent.modules() if isinstance(m, EquivariantPlace)}
 
     c = TrainConfig(task="block-insertion", data="d", out="o")
-    assert c.place_border == ModelConfig().place_border == "input" and borders(c) == {"input"}
-    faster = TrainConfig.from_dict({**c.to_dict(), "place_border": "features"})
-    assert borders(faster) == {"features"} and c.differences(faster) == ["place_border"]
+    assert c.place_border == ModelConfig().place_border == "features" and borders(c) == {"features"}
+    published = TrainConfig.from_dict({**c.to_dict(), "place_border": "input"})
+    assert borders(published) == {"input"} and c.differences(published) == ["place_border"]
     older = {k: v for k, v in c.to_dict().items() if k != "place_border"}  # a run saved before the field
-    assert TrainConfig.from_dict(older).place_border == "input"
+    assert TrainConfig.from_dict(older).place_border == "input" and borders(TrainConfig.from_dict(older)) == {"input"}
     with pytest.raises(ValueError, match="place_border must be one of input, features, got 'edge'"):
         TrainConfig(task="block-insertion", data="d", out="o", place_border="edge")
 

@@ -83,12 +83,12 @@ def test_a_transporter_run_resumes_whatever_the_equivariant_settings(bi_demos, t
     # zero-padded) resumes under today's defaults, and keeps its saved values
     out = tmp_path / "run"
     train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), steps=1, agent="transporter",
-                      padding="zeros", place_border="features"), progress=False)
+                      padding="zeros", place_border="input"), progress=False)
     result = train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), steps=2,
                                agent="transporter"), progress=False)
     assert result["resumed_from"] == 1
     saved = TrainConfig.load(out / "config.json")
-    assert (saved.padding, saved.place_border) == ("zeros", "features")
+    assert (saved.padding, saved.place_border) == ("zeros", "input")
     # an equivariant run is another model under the other padding: refused
     equivariant = tmp_path / "eq"
     train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(equivariant), steps=1, padding="zeros"),

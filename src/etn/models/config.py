@@ -34,11 +34,11 @@ class ModelConfig:
         table continues past the image and no border shows) or "zeros" (Ravens' and the
         authors' choice; ``etn.config.TrainConfig.padding`` says which a run used).
     place_border: how phi's map gets the crop radius r of border that a valid correlation
-        with psi's kernels needs (``PLACE_BORDERS``): "input" (the default: phi runs on the
-        scene padded by r, phi(pad(o)), as the authors and Ravens do) or "features" (phi runs
-        on the scene alone and its features are zero-padded, pad(phi(o)): the same
-        equivariance, about 40% fewer pixels through phi, and kernels reaching past the
-        workspace meet zeros instead of features of a made-up frame).
+        with psi's kernels needs (``PLACE_BORDERS``): "features" (the default: phi runs on the
+        scene alone and its features are zero-padded, pad(phi(o)): the same equivariance, 40%
+        fewer pixels through phi, 10-17% off a lite training step, and kernels reaching past
+        the workspace meet zeros instead of features of a made-up frame) or "input" (phi runs
+        on the scene padded by r, phi(pad(o)), as the authors and Ravens do).
     """
 
     group_order: int = 6
@@ -53,7 +53,7 @@ class ModelConfig:
     angle_lift_kernel: int = 5
     in_channels: int = 4
     padding: str = "replicate"
-    place_border: str = "input"
+    place_border: str = "features"
 
     def __post_init__(self):
         if self.padding not in PADDINGS:

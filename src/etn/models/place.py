@@ -1,4 +1,4 @@
-"""Equivariant place model: logits = R_n(psi(c)) * phi(pad(o)) (cross-correlation; or pad(phi(o)))."""
+"""Equivariant place model: logits = R_n(psi(c)) * pad(phi(o)) (cross-correlation; or phi(pad(o)))."""
 
 from __future__ import annotations
 
@@ -27,8 +27,8 @@ class EquivariantPlace(nn.Module):
 
     Computation (r = crop_size / 2, S = 2r + 1):
       c   = crop_around(obs, pick_uv, r)             (B, C, S, S), centred on the pick pixel
-      phi(pad(obs, r))                               (B, k, H+2r, W+2r); with
-                                                     config.place_border "features": pad(phi(obs), r)
+      pad(phi(obs), r)                               (B, k, H+2r, W+2r), zeros past the scene; with
+                                                     config.place_border "input": phi(pad(obs, r))
       Psi = lift(disk * psi(c), R)                   (B, R, k, S, S), rotations +2*pi*i/R
       logits = correlate(phi, Psi) / sqrt(k * S^2)   (B, R, H, W) -- valid correlation of a
                (H+2r)-map with an S-kernel has exactly H rows, kernel centre over pixel u.
