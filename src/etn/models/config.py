@@ -23,7 +23,7 @@ class ModelConfig:
     unet_widths: regular fields per level (w0..w4) of every U-Net (channels = fields * n).
     place_channels: k, trivial output channels of phi and psi (the correlated features).
     crop_size: even diameter s of the place crop: the crop and psi's kernels are s+1 pixels
-        square, centred on the pick pixel; the scene is zero-padded by s/2. Multiple of 16.
+        square, centred on the pick pixel; phi's map is zero-padded by s/2 (``place_border``). Multiple of 16.
     angle_crop_size: even diameter of f_theta's crop (s+1 pixels, centred on the pick pixel).
     angle_widths: quotient fields of f_theta (lift, block 1, blocks 2-3 and convs).
     kernel_size: of all 3x3 equivariant convs; angle_lift_kernel: f_theta's first layer.

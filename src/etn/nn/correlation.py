@@ -2,7 +2,7 @@
 
 Shapes
 ------
-features: (B, C, Hp, Wp)     dense features of the (padded) scene, phi(pad(o))
+features: (B, C, Hp, Wp)     dense features of the scene with a border, pad(phi(o)) or phi(pad(o))
 kernels:  (B, R, C, h, w)    R kernels per sample (one per place rotation), Psi(c)
 returns:  (B, R, Hp-h+1, Wp-w+1)
     out[b, r, i, j] = sum_{c, y, x} features[b, c, i+y, j+x] * kernels[b, r, c, y, x]
