@@ -76,6 +76,9 @@ class TrainConfig:
     LEGACY_FIELDS = ("n_rotations", "n_pick_angles")
     RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "eval_seed_start", "save_every", "eval_workers",
                          "device", "out", "stop_at")
+    #: the ``etn.models.config.ModelConfig`` fields a run sets (``model_fields``); ModelConfig
+    #: validates them and the registries build the networks with them
+    MODEL_FIELDS = ("padding", "place_border")
 
     def __post_init__(self) -> None:
         if self.lr_schedule not in LR_SCHEDULES:
@@ -84,14 +87,13 @@ class TrainConfig:
             raise ValueError(f"eval_workers must be >= 1, got {self.eval_workers}")
         if self.stop_at is not None and not 0 < float(self.stop_at) <= 1:
             raise ValueError(f"stop_at is a mean reward in (0, 1], got {self.stop_at}")
-        from etn.nn.equivariant import PADDINGS
+        from etn.models.config import ModelConfig
 
-        if self.padding not in PADDINGS:
-            raise ValueError(f"padding must be one of {', '.join(PADDINGS)}, got {self.padding!r}")
-        from etn.models.config import PLACE_BORDERS
+        ModelConfig(**self.model_fields())  # its one-line errors name a bad value
 
-        if self.place_border not in PLACE_BORDERS:
-            raise ValueError(f"place_border must be one of {', '.join(PLACE_BORDERS)}, got {self.place_border!r}")
+    def model_fields(self) -> dict:
+        """The run's ``ModelConfig`` fields (``MODEL_FIELDS``), for ``etn.agents.registry.build_networks``."""
+        return {name: getattr(self, name) for name in self.MODEL_FIELDS}
 
     def lr_at(self, step: int) -> float:
         """Adam's learning rate for SGD step ``step`` (1-based) of this run."""

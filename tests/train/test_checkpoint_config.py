@@ -100,7 +100,7 @@ def test_place_border_is_saved_with_the_run_and_reaches_the_equivariant_place():
 
     def borders(config):
         agent, _ = build_agent(config)
-        return {m.place_border for m in agent.modules() if isinstance(m, EquivariantPlace)}
+        return {m.config.place_border for m in agent.modules() if isinstance(m, EquivariantPlace)}
 
     c = TrainConfig(task="block-insertion", data="d", out="o")
     assert c.place_border == ModelConfig().place_border == "features" and borders(c) == {"features"}

@@ -137,17 +137,16 @@ def unused_settings(name: str) -> tuple[str, ...]:
     return tuple(unused)
 
 
-def build_networks(name: str, size: str = "default", padding: str | None = None,
-                   place_border: str | None = None) -> dict[str, nn.Module]:
+def build_networks(name: str, size: str = "default", **model_fields: str | None) -> dict[str, nn.Module]:
     """The modules ("pick", "place", maybe "pick_angle") of pick-place agent ``name`` at ``size``;
-    ``padding``, ``place_border``: the equivariant parts' ``ModelConfig`` fields (None: its
-    defaults)."""
+    ``model_fields``: the equivariant parts' ``ModelConfig`` fields a run sets
+    (``TrainConfig.model_fields``: padding, place_border; None or absent: ModelConfig's default)."""
     s = spec(name)
     if s.kind != "pick-place":
         raise ValueError(f"agent {name!r} is a {s.kind} agent, not a pick/place network combination; "
                          "build it with build_agent")
     return build_models(s.pick, s.place, gripper=s.gripper, size=size, group_order=s.group_order, goal=s.goal,
-                        padding=padding, place_border=place_border)
+                        **model_fields)
 
 
 def _pick_place(s: AgentSpec, config) -> tuple[Agent, ActionCoder]:
@@ -157,7 +156,7 @@ def _pick_place(s: AgentSpec, config) -> tuple[Agent, ActionCoder]:
         if gripper_name not in AGENTS:
             raise ValueError(f"agent {name!r} has no parallel-jaw gripper variant")
         name = gripper_name
-    models = build_networks(name, config.size, config.padding, config.place_border)
+    models = build_networks(name, config.size, **config.model_fields())
     agent = Agent(pick=models["pick"], place=models["place"], angle=models.get("pick_angle"),
                   goal_conditioned=spec(name).goal is not None)
     return agent, ActionCoder.for_networks(models)

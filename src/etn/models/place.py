@@ -52,7 +52,6 @@ class EquivariantPlace(nn.Module):
         c = self.config
         self.radius = c.crop_size // 2
         self.n_rotations = c.n_rotations
-        self.place_border = c.place_border
         self.phi = EquivariantUNet(c.group_order, c.in_channels, c.place_channels, c.unet_widths, c.kernel_size, c.padding)
         self.psi = EquivariantUNet(c.group_order, c.in_channels, c.place_channels, c.unet_widths, c.kernel_size, c.padding)
         side = 2 * self.radius + 1
@@ -75,7 +74,7 @@ class EquivariantPlace(nn.Module):
         """phi(pad(o)) or pad(phi(o)) (``ModelConfig.place_border``): (B, C, H, W) -> (B, k, H + 2r, W + 2r).
         Both pads are zeros and commute with rot90, so either keeps phi's equivariance."""
         r = self.radius
-        if self.place_border == "features":
+        if self.config.place_border == "features":
             return F.pad(self.phi(obs), (r, r, r, r))
         return self.phi(F.pad(obs, (r, r, r, r)))
 

@@ -46,15 +46,15 @@ def model_config(size: str, group_order: int = 6, **overrides) -> ModelConfig:
 
 def build_models(pick: str, place: str, gripper: bool = False, size: str = "default", group_order: int = 6,
                  config: ModelConfig | None = None, goal: str | None = None,
-                 padding: str | None = None, place_border: str | None = None) -> dict[str, nn.Module]:
+                 **model_fields: str | None) -> dict[str, nn.Module]:
     """The modules of a pick/place combination at ``size`` (roles: the module docstring).
 
     pick, place: "equivariant" or "transporter"; gripper: parallel-jaw (a pick angle) or
     suction; group_order: C_n of the equivariant parts' hidden layers; goal: see ``GOALS`` (the
-    goal-conditioned networks take (B, 8, H, W) = o_t || o_g); padding: of the equivariant
-    parts' convolutions (``ModelConfig.padding``, None: its default; the Transporter parts
-    zero-pad, as in Ravens); place_border: of the equivariant place (``ModelConfig.place_border``,
-    None: its default; the Transporter's place pads its input, as in Ravens). ``config`` overrides
+    goal-conditioned networks take (B, 8, H, W) = o_t || o_g); model_fields: ``ModelConfig``
+    fields of the equivariant parts (``padding`` of their convolutions, ``place_border`` of their
+    place; None or absent: ModelConfig's default; the Transporter parts zero-pad and pad their
+    input, as in Ravens). ``config`` overrides
     the equivariant parts' config (its crop size, rotations and pick angles are used by the
     Transporter parts too).
     """
@@ -66,7 +66,7 @@ def build_models(pick: str, place: str, gripper: bool = False, size: str = "defa
     if goal == "split" and (pick, place, gripper) != ("transporter", "transporter", False):
         raise ValueError("goal 'split' is the Transporter-Goal-Split baseline: transporter pick and place, suction")
     channels = 2 * IMAGE_CHANNELS if goal else IMAGE_CHANNELS
-    extra = {k: v for k, v in (("padding", padding), ("place_border", place_border)) if v is not None}
+    extra = {k: v for k, v in model_fields.items() if v is not None}
     cfg = config or model_config(size, group_order, in_channels=channels, **extra)
     models: dict[str, nn.Module] = {}
     if pick == "equivariant":
