@@ -36,7 +36,7 @@ class ModelConfig:
     place_border: how phi's map gets the crop radius r of border that a valid correlation
         with psi's kernels needs (``PLACE_BORDERS``): "features" (the default: phi runs on the
         scene alone and its features are zero-padded, pad(phi(o)): the same equivariance, 40%
-        fewer pixels through phi, 10-17% off a lite training step, and kernels reaching past
+        fewer pixels through phi, ~10% off a lite training step, and kernels reaching past
         the workspace meet zeros instead of features of a made-up frame) or "input" (phi runs
         on the scene padded by r, phi(pad(o)), as the authors and Ravens do).
     """
