@@ -7,6 +7,7 @@ import torch
 import torch.nn.functional as F
 
 from etn.models import EquivariantPlace, ModelConfig, crop_around
+from etn.nn.correlation import correlate_direct
 
 # C4 intermediate group so that 90-degree rotations are exact; 36 place rotations,
 # so 90 degrees = a shift of 9 channels.
@@ -65,6 +66,12 @@ def test_place_border_features_runs_phi_on_the_scene_alone_and_pads_its_features
     frame = features.clone()
     frame[..., r:-r, r:-r] = 0
     assert features[..., r:-r, r:-r].abs().min() > 0 and frame.abs().max() == 0  # phi's map, then a frame of zeros
+    # the logits are the correlation of exactly these padded features (computed on shorter FFTs)
+    crop = model.crop(obs, torch.tensor([[5, 40]]))
+    with torch.no_grad():
+        logits = model.place_logits_from_crop(obs, crop)
+        expect = correlate_direct(features, model.kernels(crop)) * model.scale
+    torch.testing.assert_close(logits, expect, rtol=1e-9, atol=1e-9)
     with pytest.raises(ValueError, match="place_border must be one of input, features, got 'edge'"):
         ModelConfig(place_border="edge")
 

@@ -2,7 +2,10 @@
 
 import torch
 
-from etn.nn.correlation import correlate, correlate_direct
+import pytest
+import torch.nn.functional as F
+
+from etn.nn.correlation import correlate, correlate_bordered, correlate_direct, fast_fft_length
 
 
 def _inputs(b=2, c=3, hp=20, wp=14, r=5, h=7, w=5, seed=0):
@@ -57,3 +60,38 @@ def test_per_sample_kernels_and_negative_control():
     assert (flipped - out).abs().max() > 1e-2
     # and swapping the samples' kernels changes the result
     assert (correlate(f, k.flip(0)) - out).abs().max() > 1e-2
+
+
+@pytest.mark.parametrize("hs,ws,border,h,w", [(20, 14, 4, 9, 9), (16, 12, 3, 7, 5), (11, 13, 0, 3, 3), (9, 8, 5, 11, 11)])
+def test_bordered_equals_the_correlation_of_the_zero_padded_map(hs, ws, border, h, w):
+    g = torch.Generator().manual_seed(hs * ws + border)
+    f = torch.randn(2, 3, hs, ws, generator=g, dtype=torch.float64, requires_grad=True)
+    k = torch.randn(2, 4, 3, h, w, generator=g, dtype=torch.float64, requires_grad=True)
+    padded = correlate_direct(F.pad(f, (border,) * 4), k)
+    out = correlate_bordered(f, k, border)
+    assert out.shape == padded.shape
+    torch.testing.assert_close(out, padded, rtol=1e-9, atol=1e-9)
+    weights = torch.randn(out.shape, generator=g, dtype=torch.float64)
+    grads = [torch.autograd.grad((y * weights).sum(), (f, k)) for y in (out, padded)]
+    for a, b in zip(*grads):
+        torch.testing.assert_close(a, b, rtol=1e-9, atol=1e-9)
+
+
+def test_bordered_place_geometry_uses_short_ffts_and_a_shorter_length_breaks_it():
+    # a 320x160 map, border 32, a 65x65 kernel: FFTs of 360x192 (>= 352 and >= 192), not 384x224
+    assert (fast_fft_length(320 + 32), fast_fft_length(160 + 32)) == (360, 192)
+    assert [fast_fft_length(n) for n in (1, 7, 11, 97, 224)] == [1, 8, 12, 100, 225]
+    # negative control: without the border's room the wrapped terms are not zeros
+    f, k = _inputs(b=1, c=2, hp=16, wp=12, r=2, h=9, w=9, seed=5)
+    good = correlate_bordered(f, k, 4)
+    wrapped = torch.fft.irfft2(torch.einsum("bchw,brchw->brhw", torch.fft.rfft2(f, s=(16, 12)),
+                                            torch.fft.rfft2(k, s=(16, 12)).conj()), s=(16, 12))
+    assert (torch.roll(wrapped, (4, 4), (-2, -1)) - good).abs().max() > 1e-2
+
+
+def test_bordered_refuses_a_negative_border_and_too_large_kernels():
+    f, k = _inputs(b=1, c=2, hp=6, wp=6, r=1, h=9, w=9)
+    with pytest.raises(ValueError, match="larger than the features"):
+        correlate_bordered(f, k, 1)
+    with pytest.raises(ValueError, match="border must be >= 0"):
+        correlate_bordered(f, k, -1)

@@ -10,7 +10,7 @@ import torch.nn.functional as F
 
 from etn.models.config import ModelConfig
 from etn.models.preprocess import crop_around
-from etn.nn.correlation import correlate
+from etn.nn.correlation import correlate, correlate_bordered
 from etn.nn.rotate import lift
 from etn.nn.unet import EquivariantUNet
 
@@ -85,7 +85,12 @@ class EquivariantPlace(nn.Module):
             raise ValueError(f"crop must be {side}x{side} (crop_size + 1), got {tuple(crop.shape[-2:])}")
         if crop.shape[0] != obs.shape[0]:
             raise ValueError("obs and crop batch sizes differ")
-        return correlate(self.scene_features(obs), self.kernels(crop)) * self.scale
+        kernels = self.kernels(crop)
+        if self.config.place_border == "features":
+            # = correlate(self.scene_features(obs), kernels): the frame of zeros is known, so
+            # the FFTs are 360x192 instead of 384x224 for a 320x160 scene (etn.nn.correlation).
+            return correlate_bordered(self.phi(obs), kernels, self.radius) * self.scale
+        return correlate(self.scene_features(obs), kernels) * self.scale
 
     def forward(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
         return self.place_logits_from_crop(obs, self.crop(obs, pick_uv))

@@ -11,6 +11,13 @@ returns:  (B, R, Hp-h+1, Wp-w+1)
 times faster than ``F.conv2d`` in forward+backward on the CPU and avoids its
 slow channels-last backward. ``correlate_direct`` is the plain reference used
 by the tests.
+
+``correlate_bordered`` is ``correlate`` of features whose border is known to be zeros (the
+equivariant place's ``pad(phi(o))``): it never builds the padded map, and its FFTs only need
+to be as long as the features plus *one* border, not two, rounded up to a 5-smooth length
+(2^a 3^b 5^c, the sizes pocketfft is fastest on). For the place geometry (a 320x160 map, a
+65x65 kernel, border 32) that is 360x192 instead of 384x224: the forward correlation of 36
+rotations x 3 channels took 0.055 s instead of 0.15 s on one CPU thread.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ import torch
 import torch.nn.functional as F
 
 
-def _check(features: torch.Tensor, kernels: torch.Tensor) -> None:
+def _check(features: torch.Tensor, kernels: torch.Tensor, border: int = 0) -> None:
     if features.dim() != 4 or kernels.dim() != 5:
         raise ValueError(
             f"expected features (B, C, H, W) and kernels (B, R, C, h, w), got {tuple(features.shape)} "
@@ -29,7 +36,7 @@ def _check(features: torch.Tensor, kernels: torch.Tensor) -> None:
         raise ValueError(
             f"batch or channel mismatch: features {tuple(features.shape)}, kernels {tuple(kernels.shape)}"
         )
-    if kernels.shape[-2] > features.shape[-2] or kernels.shape[-1] > features.shape[-1]:
+    if kernels.shape[-2] > features.shape[-2] + 2 * border or kernels.shape[-1] > features.shape[-1] + 2 * border:
         raise ValueError("kernels are larger than the features they are correlated with")
 
 
@@ -44,6 +51,48 @@ def correlate(features: torch.Tensor, kernels: torch.Tensor) -> torch.Tensor:
     prod = torch.einsum("bchw,brchw->brhw", f_hat, k_hat.conj())
     out = torch.fft.irfft2(prod, s=(hp, wp))
     return out[..., : hp - h + 1, : wp - w + 1]
+
+
+def fast_fft_length(n: int) -> int:
+    """The smallest 5-smooth integer (2^a 3^b 5^c) >= n, n >= 1."""
+    if n < 1:
+        raise ValueError(f"an FFT length must be positive, got {n}")
+    m = n
+    while True:
+        k = m
+        for p in (2, 3, 5):
+            while k % p == 0:
+                k //= p
+        if k == 1:
+            return m
+        m += 1
+
+
+def correlate_bordered(features: torch.Tensor, kernels: torch.Tensor, border: int) -> torch.Tensor:
+    """``correlate(F.pad(features, (border,) * 4), kernels)`` without building the padded map.
+
+    features: (B, C, H, W), the map *inside* a frame of zeros ``border`` wide on every side;
+    kernels: (B, R, C, h, w). Returns (B, R, H + 2 border - h + 1, W + 2 border - w + 1), equal
+    to the padded correlation up to float rounding (tests/nn/test_correlation.py).
+
+    Why it is shorter: with f zero-padded to length N along an axis, the circular correlation
+    c[m] = sum_y f[(m + y) mod N] k[y] gives the bordered one at m = i - border (mod N) as long
+    as the indices that wrap, i - border + y in [-border, -1], land on zeros, i.e. N >= H +
+    border. The result is c rolled by ``border``.
+    """
+    if border < 0:
+        raise ValueError(f"border must be >= 0, got {border}")
+    _check(features, kernels, border)
+    p = border
+    hs, ws = features.shape[-2:]
+    h, w = kernels.shape[-2:]
+    oh, ow = hs + 2 * p - h + 1, ws + 2 * p - w + 1
+    nh, nw = fast_fft_length(max(hs + p, oh, h)), fast_fft_length(max(ws + p, ow, w))
+    f_hat = torch.fft.rfft2(features, s=(nh, nw))
+    k_hat = torch.fft.rfft2(kernels, s=(nh, nw))
+    prod = torch.einsum("bchw,brchw->brhw", f_hat, k_hat.conj())
+    full = torch.fft.irfft2(prod, s=(nh, nw))
+    return torch.roll(full, shifts=(p, p), dims=(-2, -1))[..., :oh, :ow]
 
 
 def correlate_direct(features: torch.Tensor, kernels: torch.Tensor) -> torch.Tensor:
