@@ -172,6 +172,11 @@ class Agent(BaseAgent):
         if obs.shape[0] != 1:
             raise ValueError(f"act takes a batch of one observation, got {obs.shape[0]}")
         _, _, h, w = obs.shape
+        if obs.device.type == "cpu":
+            # Channels-last convolutions are faster on the CPU without autograd: a lite act
+            # 0.31 -> 0.28 s (2 threads, equivariant and Transporter alike; docs/SPEED.md). In
+            # training (backward) they are slower, so only here.
+            obs = obs.contiguous(memory_format=torch.channels_last)
         pick_logits = _finite(self.pick(obs)[0], "pick")
         pick_bin = None
         if self.pick_has_angles:
