@@ -62,7 +62,7 @@ def test_per_sample_kernels_and_negative_control():
     assert (correlate(f, k.flip(0)) - out).abs().max() > 1e-2
 
 
-@pytest.mark.parametrize("hs,ws,border,h,w", [(20, 14, 4, 9, 9), (16, 12, 3, 7, 5), (11, 13, 0, 3, 3), (9, 8, 5, 11, 11)])
+@pytest.mark.parametrize("hs,ws,border,h,w", [(20, 14, 4, 9, 9), (16, 12, 3, 7, 5), (11, 13, 0, 3, 3), (9, 8, 5, 11, 11), (10, 9, 4, 3, 3)])
 def test_bordered_equals_the_correlation_of_the_zero_padded_map(hs, ws, border, h, w):
     g = torch.Generator().manual_seed(hs * ws + border)
     f = torch.randn(2, 3, hs, ws, generator=g, dtype=torch.float64, requires_grad=True)

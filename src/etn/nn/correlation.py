@@ -43,14 +43,7 @@ def _check(features: torch.Tensor, kernels: torch.Tensor, border: int = 0) -> No
 def correlate(features: torch.Tensor, kernels: torch.Tensor) -> torch.Tensor:
     """Valid cross-correlation by FFT; see the module docstring for shapes."""
     _check(features, kernels)
-    hp, wp = features.shape[-2:]
-    h, w = kernels.shape[-2:]
-    f_hat = torch.fft.rfft2(features, s=(hp, wp))  # (B, C, Hp, Wp//2+1)
-    k_hat = torch.fft.rfft2(kernels, s=(hp, wp))  # (B, R, C, Hp, Wp//2+1)
-    # Correlation is convolution with the conjugate spectrum; sum over channels.
-    prod = torch.einsum("bchw,brchw->brhw", f_hat, k_hat.conj())
-    out = torch.fft.irfft2(prod, s=(hp, wp))
-    return out[..., : hp - h + 1, : wp - w + 1]
+    return _fft_correlate(features, kernels, 0, tuple(features.shape[-2:]))
 
 
 def fast_fft_length(n: int) -> int:
@@ -75,24 +68,44 @@ def correlate_bordered(features: torch.Tensor, kernels: torch.Tensor, border: in
     kernels: (B, R, C, h, w). Returns (B, R, H + 2 border - h + 1, W + 2 border - w + 1), equal
     to the padded correlation up to float rounding (tests/nn/test_correlation.py).
 
-    Why it is shorter: with f zero-padded to length N along an axis, the circular correlation
-    c[m] = sum_y f[(m + y) mod N] k[y] gives the bordered one at m = i - border (mod N) as long
-    as the indices that wrap, i - border + y in [-border, -1], land on zeros, i.e. N >= H +
-    border. The result is c rolled by ``border``.
+    Why the FFTs are shorter: along an axis of length N >= H + border, the wrapped indices of the
+    circular correlation (those that would fall in the left/top border, -border .. -1) land
+    on the zeros past the map, so they add nothing (``_fft_correlate``).
     """
     if border < 0:
         raise ValueError(f"border must be >= 0, got {border}")
     _check(features, kernels, border)
-    p = border
     hs, ws = features.shape[-2:]
     h, w = kernels.shape[-2:]
-    oh, ow = hs + 2 * p - h + 1, ws + 2 * p - w + 1
-    nh, nw = fast_fft_length(max(hs + p, oh, h)), fast_fft_length(max(ws + p, ow, w))
-    f_hat = torch.fft.rfft2(features, s=(nh, nw))
-    k_hat = torch.fft.rfft2(kernels, s=(nh, nw))
-    prod = torch.einsum("bchw,brchw->brhw", f_hat, k_hat.conj())
-    full = torch.fft.irfft2(prod, s=(nh, nw))
-    return torch.roll(full, shifts=(p, p), dims=(-2, -1))[..., :oh, :ow]
+    oh, ow = hs + 2 * border - h + 1, ws + 2 * border - w + 1
+    lengths = (fast_fft_length(max(hs + border, oh, h)), fast_fft_length(max(ws + border, ow, w)))
+    return _fft_correlate(features, kernels, border, lengths)
+
+
+def _fft_correlate(features: torch.Tensor, kernels: torch.Tensor, border: int, lengths: tuple[int, int]) -> torch.Tensor:
+    """The bordered correlation by circular convolution on FFTs of ``lengths`` (N_h, N_w).
+
+    With the kernel flipped, kf[y] = k[h-1-y], the circular convolution d[m] = sum_y
+    f[(m - y) mod N] kf[y] equals sum_y f[(m - h + 1 + y) mod N] k[y], so output row i (padded
+    coordinates i + y, unpadded i + y - border) is d[i + h - 1 - border] whenever no wrapped
+    index meets a non-zero (N >= H + border, and N >= H for border 0). Convolving with the
+    flipped kernel instead of multiplying by a conjugate spectrum, the kernels' FFT done on
+    their h rows only (``rfft`` along the rows, then ``fft`` of the columns padded to N_h), and
+    the channel sum as a plain product-and-sum took a lite training step's correlation (36 x 3
+    kernels of 65x65, 360x192 FFTs) from 0.25-0.26 s to 0.12-0.16 s of forward + backward on one
+    CPU thread.
+    """
+    nh, nw = lengths
+    hs, ws = features.shape[-2:]
+    h, w = kernels.shape[-2:]
+    oh, ow = hs + 2 * border - h + 1, ws + 2 * border - w + 1
+    f_hat = torch.fft.rfft2(features, s=(nh, nw))  # (B, C, Nh, Nw//2+1)
+    k_hat = torch.fft.fft(torch.fft.rfft(kernels.flip(-2, -1), n=nw, dim=-1), n=nh, dim=-2)  # (B, R, C, Nh, Nw//2+1)
+    d = torch.fft.irfft2((f_hat.unsqueeze(1) * k_hat).sum(2), s=(nh, nw))  # (B, R, Nh, Nw)
+    sh, sw = h - 1 - border, w - 1 - border
+    if 0 <= sh and sh + oh <= nh and 0 <= sw and sw + ow <= nw:
+        return d[..., sh : sh + oh, sw : sw + ow]
+    return torch.roll(d, shifts=(-sh, -sw), dims=(-2, -1))[..., :oh, :ow]
 
 
 def correlate_direct(features: torch.Tensor, kernels: torch.Tensor) -> torch.Tensor:
