@@ -65,6 +65,17 @@ def truncate_metrics(run_dir: str | Path, step: int) -> None:
     atomic_write_text(path, "".join(k + "\n" for k in kept))
 
 
+#: Decimal places at which two mean rewards are the same score. Rewards are float sums of
+#: partial credits: the seven 1/7 steps of towers-of-hanoi add up to 0.9999999999999998, which
+#: must tie with, and reach, 1.0.
+SCORE_DECIMALS = 9
+
+
+def score(reward: float) -> float:
+    """``reward`` rounded to ``SCORE_DECIMALS``: what rewards are compared by (ties, thresholds)."""
+    return round(float(reward), SCORE_DECIMALS)
+
+
 def eval_curve(run_dir: str | Path) -> list[tuple[int, float]]:
     """(step, mean reward) of every periodic (validation) evaluation of a run."""
     return [(int(r["step"]), float(r["eval/mean_reward"])) for r in read_metrics(run_dir) if "eval/mean_reward" in r]
@@ -74,7 +85,7 @@ def best_step(run_dir: str | Path) -> int | None:
     """Step of the best periodic evaluation (ties: the earliest); None without evaluations."""
     best = None
     for step, reward in eval_curve(run_dir):
-        if best is None or reward > best[1]:
+        if best is None or score(reward) > score(best[1]):
             best = (step, reward)
     return None if best is None else best[0]
 

@@ -30,7 +30,7 @@ from etn.checkpoint import checkpoint_name, latest_valid_checkpoint, load_checkp
 from etn.config import TrainConfig, resolve_device
 from etn.data.dataset import DemoDataset
 from etn.io import clean_temp_files, folder_lock, warn
-from etn.run import append_metrics, config_path, eval_curve, tensorboard_writer, truncate_metrics
+from etn.run import append_metrics, config_path, eval_curve, score, tensorboard_writer, truncate_metrics
 
 
 def warn_if_validation_elsewhere(dataset: DemoDataset, config: TrainConfig) -> bool:
@@ -166,7 +166,7 @@ def _save_and_evaluate(config, out, agent, coder, optimizer, rng, device, step, 
     if writer:
         writer.add_scalar("eval/mean_reward", result["mean_reward"], step)
     bar.write(f"step {step}: eval mean reward {result['mean_reward']:.3f} solved {result['solved']:.2f}")
-    reached = config.stop_at is not None and result["mean_reward"] >= config.stop_at
+    reached = config.stop_at is not None and score(result["mean_reward"]) >= score(config.stop_at)
     if reached and not saved:  # the run ends here: its last checkpoint is this step's
         save_checkpoint(out / checkpoint_name(step), agent, optimizer, step, config.to_dict(), rng)
     return reached
@@ -181,7 +181,7 @@ def _reached_stop(out: Path, config: TrainConfig) -> int | None:
     """The first evaluated step of ``out`` whose mean reward reached ``config.stop_at`` (None: none did)."""
     if config.stop_at is None:
         return None
-    return next((step for step, reward in eval_curve(out) if reward >= config.stop_at), None)
+    return next((step for step, reward in eval_curve(out) if score(reward) >= score(config.stop_at)), None)
 
 
 def _resume(out, agent, optimizer, rng, ranks) -> int:

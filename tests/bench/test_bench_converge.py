@@ -60,6 +60,9 @@ def test_best_points_take_the_earliest_best_step_and_the_fixed_step(capsys):
     # seeds are averaged before the best is taken: C4 is 0.8 at 250 and 0.85 at 500
     assert (best["equivariant-c4"].best_step, best["equivariant-c4"].at_step) == (500, 500)
     assert best["equivariant-c4"].best == pytest.approx(0.85)
+    # a float sum of full partial credit ties with 1.0, so the earlier step keeps the tie
+    sums = [point("equivariant", 0, 250, sum([1 / 7] * 7)), point("equivariant", 0, 500, 1.0)]
+    assert converge.best_points(sums)[0].best_step == 250
     fixed = {b.agent: b for b in converge.best_points(pts, at_step=1000)}
     assert fixed["equivariant-c4"].at is None  # not evaluated there
     converge.print_best_table(pts, at_step=1000)

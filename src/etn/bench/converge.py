@@ -28,6 +28,7 @@ from pathlib import Path
 
 from etn.config import DEFAULT_LR, TrainConfig
 from etn.io import atomic_write_text
+from etn.run import score
 
 POINTS_FILE = "bench-converge.json"
 
@@ -182,7 +183,7 @@ def best_points(points: list[ConvergePoint], at_step: int | None = None) -> list
     out = []
     for (task, n, agent), by_step in summarize(points).items():
         fixed = max(by_step) if at_step is None else at_step
-        best_step = max(sorted(by_step), key=lambda s: by_step[s][0])  # max keeps the first (earliest) tie
+        best_step = max(sorted(by_step), key=lambda s: score(by_step[s][0]))  # max keeps the first (earliest) tie
         at = by_step[fixed][0] if fixed in by_step else None
         out.append(BestPoint(task, n, agent, by_step[best_step][0], best_step, fixed, at))
     return out
