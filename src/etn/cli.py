@@ -413,6 +413,11 @@ def bench_converge(
                                                     "(the paper's group-size table layout)"),
     at_step: Optional[int] = typer.Option(None, min=1, help="the fixed step of --best (default: the largest)"),
     stored: bool = typer.Option(False, "--stored", help="only print (and plot) the points already under --root"),
+    record: Optional[Path] = typer.Option(None, help="append the points (with the commit that measured them) as "
+                                          "JSON lines to this file, unless it holds them"),
+    from_records: Optional[Path] = typer.Option(None, "--from", help="only print (and plot) the points of a --record "
+                                                "file, for --tasks, --demos and --agents"),
+    commits: Optional[str] = typer.Option(None, help="with --from: only the points of these comma-separated commits"),
     device: str = typer.Option("auto"),
     workers: int = typer.Option(1, min=1, help="processes for demo generation"),
 ) -> None:
@@ -420,7 +425,13 @@ def bench_converge(
     from etn.bench import converge
 
     try:
-        if stored:
+        if from_records is not None:
+            points = converge.load_point_records(from_records, tasks.split(","), _ints(demos, "demos"),
+                                                 agents.split(","), commits.split(",") if commits else None)
+            if not points:
+                raise ValueError(f"{from_records} holds no points for these tasks, demos, agents and commits")
+            converge.print_table(points)
+        elif stored:
             points = converge.stored_points(root)
             converge.print_table(points)
         else:
@@ -429,6 +440,8 @@ def bench_converge(
                 _ints(seeds, "seeds"), test_episodes=test_episodes, root=root, size=size, lr=lr, device=device,
                 workers=workers, place_border=place_border,
             )
+        if record is not None and from_records is None:
+            converge.record_points(record, points)
         if plot is not None:
             converge.plot(points, plot)
         if best:

@@ -1,4 +1,5 @@
-"""Small I/O helpers shared by every writer: atomic file writes, folder locks, key=value summaries.
+"""Small I/O helpers shared by every writer: atomic file writes, JSON-lines records, folder locks,
+key=value summaries.
 
 Every file etn writes for keeps (episodes, ledgers, configs, checkpoints, metrics)
 goes through :func:`atomic_target` or one of the ``atomic_write_*`` helpers built
@@ -144,6 +145,55 @@ def folder_lock(folder: str | Path, what: str):
                 f.seek(0)
                 f.truncate()
             fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def append_json_line(path: str | Path, record: dict) -> None:
+    """Append ``record`` as one JSON line to ``path`` (created with its folder if missing).
+
+    One ``os.write`` in append mode, then ``fsync``: concurrent writers do not interleave
+    their lines, and a crash leaves at most a last line without its newline, which
+    ``read_json_lines`` reports and skips.
+    """
+    import json
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    line = (json.dumps(record) + "\n").encode()
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, line)
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def read_json_lines(path: str | Path, what: str) -> list[tuple[int, Any]]:
+    """(line number, value) of every non-empty line of the JSON-lines file ``path``.
+
+    ``ValueError`` naming the file (and line) when it cannot be read or a line is not JSON;
+    a last line cut short by a crash (``append_json_line``) is skipped with a warning.
+    ``what`` names the records in the messages ("learn records").
+    """
+    import json
+
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read {what} ({err.strerror or err})") from None
+    lines = text.split("\n")
+    out = []
+    for number, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            out.append((number, json.loads(line)))
+        except ValueError:
+            if number == len(lines):  # the last line, with no newline: a write cut short
+                warn(f"{path}:{number}: an incomplete last line was skipped")
+                continue
+            raise ValueError(f"{path}:{number}: not a JSON line") from None
+    return out
 
 
 def warn(message: str) -> None:

@@ -28,6 +28,12 @@ def test_tiny_grid_checkpoints_each_step_caches_and_plots(tmp_path, monkeypatch,
     assert converge.run(**kwargs) == points
 
     assert converge.stored_points(tmp_path) == points  # read back without training
+    # the points outlive the run folder as records, with the commit that measured them
+    records = tmp_path / "points.jsonl"
+    assert converge.record_points(records, points) == 2 and converge.record_points(records, points) == 0
+    back = converge.load_point_records(records)
+    assert [(p.step, p.reward, p.commit) for p in back] == [(p.step, round(100 * p.reward, 1) / 100, p.commit)
+                                                            for p in points]
     summary = converge.summarize(points)
     assert set(summary[("block-insertion", 1, "equivariant")]) == {1, 2}
     png = converge.plot(points, tmp_path / "fig" / "converge.png")
@@ -76,3 +82,34 @@ def test_group_size_values_are_the_papers_table():
     assert group_size_value("manipulating-rope", "equivariant-c8", 10) == (79.9, 5000, 43.2)
     assert group_size_value("block-insertion", "equivariant-c4", 1) == (100.0, 4000, 92.0)
     assert group_size_value("block-insertion", "transporter", 1) is None
+
+
+def test_point_records_filter_by_commit_and_keep_one_line_per_seed_and_step(tmp_path, capsys):
+    from etn.cli import main
+
+    def point(seed, step, reward, commit):
+        return converge.ConvergePoint("sweeping-piles", 10, "equivariant", seed, step, reward, reward, 20, 1.0, commit)
+
+    path = tmp_path / "points.jsonl"
+    converge.record_points(path, [point(0, 10, 0.5, "aaa"), point(1, 10, 0.7, "aaa"), point(0, 10, 0.9, "bbb")])
+    old = path.read_text() + json.dumps({"task": "sweeping-piles", "demos": 10, "agent": "equivariant", "seed": 2,
+                                         "step": 10, "reward": 30.0, "episodes": 20, "train_seconds": 1.0,
+                                         "commit": "aaa"}) + "\n"  # an older line: no "solved"
+    path.write_text(old)
+    assert sorted(p.reward for p in converge.load_point_records(path, commits=["aaa"])) == [0.3, 0.5, 0.7]
+    # without a commit filter, seed 0 at step 10 counts once (the last line: bbb)
+    everything = converge.load_point_records(path)
+    assert sorted((p.seed, p.reward) for p in everything) == [(0, 0.9), (1, 0.7), (2, 0.3)]
+    assert converge.load_point_records(path, agents=["transporter"]) == []
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["bench", "converge", "--from", str(path), "--tasks", "sweeping-piles", "--demos", "10",
+              "--agents", "equivariant", "--commits", "aaa"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out.strip().splitlines()[-1].endswith("sweeping-piles/equivariant/10@10=50")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["bench", "converge", "--from", str(path), "--tasks", "block-insertion"])
+    assert exit_info.value.code == 2 and "holds no points" in capsys.readouterr().err
+    path.write_text('{"task": "sweeping-piles"}\n')
+    with pytest.raises(ValueError, match="points.jsonl:1: a convergence point needs"):
+        converge.load_point_records(path)

@@ -12,6 +12,16 @@ Finished points are kept in the run folder (``bench-converge.json``), so the
 command can be re-run to extend a grid or to print it again without training.
 This is a benchmark, not a test: a full grid takes hours on the CPU.
 
+So that curves outlive their run folders, ``record_points`` appends points to a JSON-lines
+file (``etn bench converge --record FILE``), one line per point::
+
+    {"task", "demos", "agent", "seed", "step", "reward": % mean reward on the test seeds,
+     "solved": % of them solved, "episodes", "train_seconds", "commit"}
+
+and ``load_point_records`` reads them back for a table or a figure (``--from FILE``; older
+lines may lack ``solved``). A point measured again (same task, demos, agent, seed, step and
+commit) is not appended twice.
+
 Layout under ``root``::
 
     data/TASK-train/                     the demonstrations (generated if missing)
@@ -27,6 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from etn.config import DEFAULT_LR, TrainConfig
+from etn.bench.report import source_commit
 from etn.io import atomic_write_text
 from etn.run import score
 
@@ -46,6 +57,7 @@ class ConvergePoint:
     solved: float  # share of solved test episodes
     episodes: int
     train_seconds: float  # training wall time from step 0 to this step
+    commit: str | None = None  # of the etn source that evaluated it (None: not kept, older runs)
 
 
 def _load_points(run: Path) -> dict:
@@ -115,12 +127,12 @@ def run(
                             test = evaluate_agent(net, coder, task, test_episodes,
                                                   next(net.parameters()).device.type, progress=progress)
                             rec = {"reward": test["mean_reward"], "solved": test["solved"],
-                                   "episodes": test_episodes, "train_seconds": elapsed}
+                                   "episodes": test_episodes, "train_seconds": elapsed, "commit": source_commit()}
                             stored[key] = rec
                             atomic_write_text(out / POINTS_FILE, json.dumps(stored, indent=1, sort_keys=True))
                         points.append(ConvergePoint(task, n, agent, seed, step, float(rec["reward"]),
                                                     float(rec["solved"]), int(rec["episodes"]),
-                                                    float(rec["train_seconds"])))
+                                                    float(rec["train_seconds"]), rec.get("commit")))
                     print_table(points)
     return points
 
@@ -138,8 +150,70 @@ def stored_points(root: str | Path) -> list[ConvergePoint]:
         for key, rec in sorted(stored.items(), key=lambda kv: int(kv[0])):
             points.append(ConvergePoint(config.task, config.demos, config.agent, config.seed, int(key),
                                         float(rec["reward"]), float(rec["solved"]), int(rec["episodes"]),
-                                        float(rec["train_seconds"])))
+                                        float(rec["train_seconds"]), rec.get("commit")))
     return points
+
+
+_POINT_KEY = ("task", "demos", "agent", "seed", "step", "commit")
+
+
+def point_record(p: ConvergePoint) -> dict:
+    """``p`` as a record line (module docstring): reward and solved in %, rounded to 0.1."""
+    rec = {"task": p.task, "demos": p.demos, "agent": p.agent, "seed": p.seed, "step": p.step,
+           "reward": round(100 * p.reward, 1), "episodes": p.episodes, "train_seconds": round(p.train_seconds, 1),
+           "commit": p.commit}
+    if not math.isnan(p.solved):
+        rec["solved"] = round(100 * p.solved, 1)
+    return rec
+
+
+def record_points(path: str | Path, points: list[ConvergePoint]) -> int:
+    """Append to ``path`` the points it does not hold yet (by task, demos, agent, seed, step and
+    commit); returns how many were appended."""
+    from etn.io import append_json_line
+
+    have = set()
+    if Path(path).exists():
+        have = {tuple(rec.get(k) for k in _POINT_KEY) for _, rec in _point_lines(path)}
+    added = 0
+    for p in points:
+        rec = point_record(p)
+        key = tuple(rec[k] for k in _POINT_KEY)
+        if key not in have:
+            append_json_line(path, rec)
+            have.add(key)
+            added += 1
+    return added
+
+
+def _point_lines(path: str | Path) -> list[tuple[int, dict]]:
+    from etn.io import read_json_lines
+
+    lines = read_json_lines(path, "convergence points")
+    need = ("task", "demos", "agent", "seed", "step", "reward", "episodes", "train_seconds")
+    for number, rec in lines:
+        if not isinstance(rec, dict) or any(k not in rec for k in need):
+            raise ValueError(f"{path}:{number}: a convergence point needs the fields {', '.join(need)}")
+    return lines
+
+
+def load_point_records(path: str | Path, tasks=None, demos=None, agents=None, commits=None) -> list[ConvergePoint]:
+    """The points of a ``record_points`` file whose task, demos, agent and commit are in the given
+    lists (None: any). Where one (task, demos, agent, seed, step) was recorded at several of the
+    kept commits, the last line counts, so a seed is never counted twice in a mean."""
+    by_key: dict[tuple, ConvergePoint] = {}
+    for _, rec in _point_lines(path):
+        if ((tasks is not None and rec["task"] not in tasks) or (demos is not None and rec["demos"] not in demos)
+                or (agents is not None and rec["agent"] not in agents)
+                or (commits is not None and rec.get("commit") not in commits)):
+            continue
+        p = ConvergePoint(rec["task"], int(rec["demos"]), rec["agent"], int(rec["seed"]), int(rec["step"]),
+                          rec["reward"] / 100, rec["solved"] / 100 if "solved" in rec else math.nan,
+                          int(rec["episodes"]), float(rec["train_seconds"]), rec.get("commit"))
+        key = (p.task, p.demos, p.agent, p.seed, p.step)
+        by_key.pop(key, None)
+        by_key[key] = p
+    return list(by_key.values())
 
 
 def _previous_seconds(stored: dict, step: int) -> float:

@@ -26,7 +26,6 @@ of the paper's ablation figure).
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 from pathlib import Path
 
@@ -59,24 +58,14 @@ def source_commit() -> str | None:
 
 
 def append_record(path: str | Path, record: dict) -> None:
-    """Append ``record`` as one JSON line to ``path`` (created with its folder if missing).
+    """Append ``record`` as one JSON line to ``path`` (``etn.io.append_json_line``: concurrent
+    writers do not interleave, a crash leaves at most a cut-short last line, skipped on reading)."""
+    from etn.io import append_json_line
 
-    One ``os.write`` in append mode, then ``fsync``: concurrent writers do not interleave
-    their lines, and a crash leaves at most a last line without its newline, which
-    ``load_records`` reports and skips.
-    """
     missing = [k for k in REQUIRED if k not in record]
     if missing:
         raise ValueError(f"a learn record needs {', '.join(missing)}")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    line = (json.dumps(record) + "\n").encode()
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-    try:
-        os.write(fd, line)
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+    append_json_line(path, record)
 
 
 def has_record(path: str | Path, record: dict) -> bool:
@@ -94,25 +83,10 @@ def load_records(path: str | Path) -> list[dict]:
     ``ValueError`` naming the file and line for a line that is not a record (bad JSON, or
     a required field missing); a last line cut short by a crash is skipped with a warning.
     """
-    from etn.io import warn
+    from etn.io import read_json_lines
 
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise ValueError(f"{path}: cannot read learn records ({err.strerror or err})") from None
-    lines = text.split("\n")
     by_key: dict[tuple, dict] = {}
-    for number, line in enumerate(lines, 1):
-        if not line.strip():
-            continue
-        try:
-            record = json.loads(line)
-        except ValueError:
-            if number == len(lines):  # the last line, with no newline: a write cut short
-                warn(f"{path}:{number}: an incomplete last line was skipped")
-                continue
-            raise ValueError(f"{path}:{number}: not a JSON line") from None
+    for number, record in read_json_lines(path, "learn records"):
         if not isinstance(record, dict) or any(k not in record for k in REQUIRED):
             raise ValueError(f"{path}:{number}: a learn record needs the fields {', '.join(REQUIRED)}")
         for k in OPTIONAL:
