@@ -66,6 +66,18 @@ def test_a_goal_stack_agent_learns_and_its_policy_needs_the_goal(goal_demos, tmp
         policy.act({k: v for k, v in obs.items() if k != "goal"})
     with pytest.raises(ValueError, match="goal image: observation 'depth'"):
         policy.act({**obs, "goal": {"color": obs["color"], "depth": obs["depth"] * 1000}})
+    # `etn show --policy` passes the episode's goal image and draws it first
+    from typer.testing import CliRunner
+
+    from etn.cli import app
+    from etn.viz.heatmaps import render_policy
+
+    png = tmp_path / "heat.png"
+    shown = CliRunner().invoke(app, ["show", str(goal_demos), "--policy", str(out), "--out", str(png)])
+    assert shown.exit_code == 0, shown.output
+    assert png.stat().st_size > 10_000
+    fig, _ = render_policy(policy, obs)
+    assert [ax.get_title() for ax in fig.axes[:2]] == ["goal image", "colour, policy action"]
 
 
 def test_goal_tasks_and_goal_agents_are_not_mixed_with_the_others(goal_demos, bi_demos, tmp_path):

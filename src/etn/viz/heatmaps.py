@@ -1,7 +1,8 @@
 """What a policy attends to: its pick and place distributions drawn on an observation.
 
-``render_policy(policy, color, depth)`` makes one figure with three panels in the
-heightmap frame (rows along world +y, columns along world +x, as ``etn show``):
+``render_policy(policy, obs)`` makes one figure with three panels in the heightmap
+frame (rows along world +y, columns along world +x, as ``etn show``), after a first panel
+with the goal image for a goal-conditioned observation:
 
 1. the colour image with the policy's action (and the demonstrated one, if given);
 2. the pick distribution: softmax over pixels (and, for a gripper whose pick
@@ -34,19 +35,23 @@ def _log_probs(logits: torch.Tensor) -> np.ndarray:
     return (flat / math.log(10.0)).cpu().numpy()
 
 
-def render_policy(policy, color: np.ndarray, depth: np.ndarray, demo: tuple | None = None, title: str = ""):
+def render_policy(policy, obs: dict, demo: tuple | None = None, title: str = ""):
     """A matplotlib Figure of ``policy``'s pick and place distributions on one observation.
 
     Args:
         policy: an :class:`etn.policy.Policy`.
-        color: uint8 (H, W, 3); depth: float32 (H, W) heights in metres (the policy's grid).
+        obs: the observation as the policy takes it (``Episode.obs``): ``color`` uint8 (H, W, 3),
+            ``depth`` float32 (H, W) heights in metres, ``pixel_size``, ``bounds``, and ``goal``
+            (``{"color", "depth"}``) for a goal-conditioned policy; the goal image, when given,
+            is drawn first.
         demo: optional ``(pick, place)`` of a demonstration, each (x, y, theta), drawn dashed grey.
         title: figure title.
     """
     from matplotlib.figure import Figure
 
     coder = policy.coder
-    obs = {"color": color, "depth": depth, "pixel_size": coder.pixel_size, "bounds": np.asarray(coder.bounds)}
+    color, depth = obs["color"], obs["depth"]
+    goal = obs.get("goal")
     if policy.agent.inputs == "state":
         raise ValueError("a GT-state policy sees object poses, not images: it has no pick and place maps to draw")
     plan = policy.plan(obs)
@@ -57,12 +62,15 @@ def render_policy(policy, color: np.ndarray, depth: np.ndarray, demo: tuple | No
     place_map = _log_probs(plan["place_logits"])
     bounds, ps = np.asarray(coder.bounds), coder.pixel_size
     h, w = depth.shape
-    fig = Figure(figsize=(7.6, 4.6), dpi=120, facecolor="white")
-    axes = fig.subplots(1, 3)
-    panels = [("colour, policy action", None), ("pick log10 p", pick_map), ("place log10 p (max over rotations)", place_map)]
+    panels = [("colour, policy action", color, None), ("pick log10 p", color, pick_map),
+              ("place log10 p (max over rotations)", color, place_map)]
+    if goal is not None:
+        panels.insert(0, ("goal image", goal["color"], None))
+    fig = Figure(figsize=(2.53 * len(panels), 4.6), dpi=120, facecolor="white")
+    axes = fig.subplots(1, len(panels))
     image = None
-    for k, (ax, (name, heat)) in enumerate(zip(axes, panels)):
-        ax.imshow(color, interpolation="nearest")
+    for k, (ax, (name, back, heat)) in enumerate(zip(axes, panels)):
+        ax.imshow(back, interpolation="nearest")
         if heat is not None:
             image = ax.imshow(np.maximum(heat, LOG_FLOOR), cmap="inferno", vmin=LOG_FLOOR, vmax=0.0,
                               interpolation="nearest", alpha=0.8)
@@ -110,7 +118,7 @@ def show_policy(run, data, index: int = 0, step: int = 0, out_png="policy.png", 
         raise ValueError(f"episode is from task {ep.task!r} but the policy was trained on {policy.config.task!r}")
     demo = (ep.pick[step], ep.place[step]) if step < ep.n_steps else None
     title = f"{ep.task}  episode {index} (seed {ep.seed})  observation {step}  checkpoint step {policy.step}"
-    fig, plan = render_policy(policy, ep.color[step], ep.depth[step], demo=demo, title=title)
+    fig, plan = render_policy(policy, ep.obs(step), demo=demo, title=title)
     path = Path(data)
     width, height = save_figure(fig, out_png, path.parent if path.is_file() else path)
     result = {"task": ep.task, "index": int(index), "step": int(step), "checkpoint_step": policy.step,
