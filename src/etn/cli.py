@@ -148,6 +148,9 @@ def train(
     place_border: str = typer.Option(TrainConfig.place_border, help="where the equivariant place pads the scene by "
                                      "the crop radius: input (phi on the padded scene, the authors') or features "
                                      "(phi on the scene, its features padded: faster)"),
+    unet_head_input: str = typer.Option(TrainConfig.unet_head_input, help="what the equivariant U-Nets' last conv "
+                                        "reads: sum (the last block before its ReLU, so a net cannot go constant) "
+                                        "or relu (after it, as runs before this option)"),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
     threads: Optional[int] = typer.Option(None, min=1, help="torch intra-op threads (default: torch's, one per core)"),
     ddp: int = typer.Option(0, min=0, help="data-parallel training in N processes on this machine (torchrun; gloo "
@@ -172,7 +175,7 @@ def train(
             task=task, data=str(data), out=str(out), agent=agent, size=size, demos=demos, steps=steps,
             batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, augment=augment, seed=seed, device=device,
             eval_every=eval_every, eval_episodes=eval_episodes, save_every=save_every, eval_workers=eval_workers,
-            stop_at=stop_at, padding=padding, place_border=place_border,
+            stop_at=stop_at, padding=padding, place_border=place_border, unet_head_input=unet_head_input,
         )
         result = run_training(config)
     except ValueError as err:
@@ -333,6 +336,9 @@ def bench_learn(
                                            "on a file system all nodes see); needs Ray, the optional 'ray' extra"),
     place_border: str = typer.Option(TrainConfig.place_border, help="the equivariant place's border (etn train "
                                      "--place-border); other than the default, cells get their own run folders"),
+    unet_head_input: str = typer.Option(TrainConfig.unet_head_input, help="what the equivariant U-Nets' last conv "
+                                        "reads (etn train --unet-head-input); other than the default, cells get "
+                                        "their own run folders"),
     record: Optional[Path] = typer.Option(None, help="append each finished cell (settings, test score, validation "
                                                      "curve, commit) as a JSON line to this file; "
                                                      "`etn bench report` reads it"),
@@ -347,7 +353,8 @@ def bench_learn(
         grid = dict(tasks=tasks.split(","), demos=_ints(demos, "demos"), agents=agents.split(","), steps=steps,
                     eval_every=eval_every, eval_episodes=eval_episodes, root=root, batch_size=batch_size, size=size,
                     seed=seed, device=device, lr=lr, lr_schedule=lr_schedule, eval_workers=eval_workers,
-                    stop_at=1.0 if early_stop else None, place_border=place_border)
+                    stop_at=1.0 if early_stop else None, place_border=place_border,
+                    unet_head_input=unet_head_input)
         if ray is None:
             cells = learn.run(**grid, test_episodes=test_episodes, workers=workers, record=record)
         else:
@@ -408,6 +415,8 @@ def bench_converge(
     root: Path = typer.Option(Path("bench-converge"), help="folder for demos and runs"),
     place_border: str = typer.Option(TrainConfig.place_border, help="the equivariant place's border (etn train "
                                      "--place-border; a root holds one setting: a resume with the other is refused)"),
+    unet_head_input: str = typer.Option(TrainConfig.unet_head_input, help="what the equivariant U-Nets' last conv "
+                                        "reads (etn train --unet-head-input; a root holds one setting)"),
     plot: Optional[Path] = typer.Option(None, help="write the figure (PNG) here"),
     best: bool = typer.Option(False, "--best", help="also print each curve's best step and its score at --at-step "
                                                     "(the paper's group-size table layout)"),
@@ -438,7 +447,7 @@ def bench_converge(
             points = converge.run(
                 tasks.split(","), _ints(demos, "demos"), agents.split(","), _ints(steps, "steps"),
                 _ints(seeds, "seeds"), test_episodes=test_episodes, root=root, size=size, lr=lr, device=device,
-                workers=workers, place_border=place_border,
+                workers=workers, place_border=place_border, unet_head_input=unet_head_input,
             )
         if record is not None and from_records is None:
             converge.record_points(record, points)

@@ -69,6 +69,10 @@ class TrainConfig:
     #: (its features), or "input" (phi on the padded scene: what every run saved before this
     #: field existed did, ``from_dict``)
     place_border: str = "features"
+    #: what the last conv of the equivariant U-Nets reads (``etn.nn.unet.HEAD_INPUTS``):
+    #: ``ModelConfig.unet_head_input``'s default, "sum" (the last block before its ReLU), or
+    #: "relu" (after it: what every run saved before this field existed did, ``from_dict``)
+    unet_head_input: str = "sum"
     version: int = field(default=1)
 
     #: fields that may differ when a run is resumed (they do not change the model or data)
@@ -78,7 +82,7 @@ class TrainConfig:
                          "device", "out", "stop_at")
     #: the ``etn.models.config.ModelConfig`` fields a run sets (``model_fields``); ModelConfig
     #: validates them and the registries build the networks with them
-    MODEL_FIELDS = ("padding", "place_border")
+    MODEL_FIELDS = ("padding", "place_border", "unet_head_input")
 
     def __post_init__(self) -> None:
         if self.lr_schedule not in LR_SCHEDULES:
@@ -112,6 +116,7 @@ class TrainConfig:
         # Runs saved before the padding was a setting zero-padded their networks.
         data.setdefault("padding", "zeros")
         data.setdefault("place_border", "input")
+        data.setdefault("unet_head_input", "relu")
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - names)
         if unknown:

@@ -33,6 +33,26 @@ from etn.io import clean_temp_files, folder_lock, warn
 from etn.run import append_metrics, config_path, eval_curve, score, tensorboard_writer, truncate_metrics
 
 
+def check_same_run(config: TrainConfig, out: str | Path) -> None:
+    """``ValueError`` naming the fields unless run folder ``out`` is new or holds ``config``'s run.
+
+    A run may be resumed with other ``TrainConfig.RESUMABLE_CHANGES``; the settings that the
+    agent's networks never see (``unused_settings``) are taken from the saved config into ``config``.
+    """
+    config_file = config_path(Path(out))
+    if not config_file.exists():
+        return
+    saved = TrainConfig.load(config_file)
+    for name in unused_settings(config.agent):  # settings this agent's networks never see
+        setattr(config, name, getattr(saved, name))
+    diff = saved.differences(config)
+    if diff:
+        saved_values, asked = saved.to_dict(), config.to_dict()
+        what = ", ".join(f"{k} (saved {saved_values[k]!r}, now {asked[k]!r})" for k in diff)
+        raise ValueError(f"{out} holds a different run (differs in: {what}); use another --out, "
+                         "or the saved values to resume it")
+
+
 def warn_if_validation_elsewhere(dataset: DemoDataset, config: TrainConfig) -> bool:
     """Warn (``etn.io.warn``) when periodic validation would score data from elsewhere in etn's simulator.
 
@@ -115,17 +135,7 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
             raise ValueError(f"{config.task} has no ground-truth state layout (Task.state_slots), which agent "
                              f"{config.agent!r} needs")
         config.state_slots = task.state_size()
-    config_file = config_path(out)
-    if config_file.exists():
-        saved = TrainConfig.load(config_file)
-        for name in unused_settings(config.agent):  # settings this agent's networks never see
-            setattr(config, name, getattr(saved, name))
-        diff = saved.differences(config)
-        if diff:
-            saved_values, asked = saved.to_dict(), config.to_dict()
-            what = ", ".join(f"{k} (saved {saved_values[k]!r}, now {asked[k]!r})" for k in diff)
-            raise ValueError(f"{out} holds a different run (differs in: {what}); use another --out, "
-                             "or the saved values to resume it")
+    check_same_run(config, out)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     agent, coder = build_agent(config)
@@ -142,7 +152,7 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
         with folder_lock(out, "`etn train`"):
             for stale in clean_temp_files(out):
                 warn(f"removed {stale.name}, left by a killed writer")
-            config.save(config_file)
+            config.save(config_path(out))
             result = _run(config, out, agent, coder, optimizer, dataset, rng, device, progress, ranks)
     distributed.finish()
     return result

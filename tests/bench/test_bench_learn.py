@@ -1,6 +1,8 @@
 """bench learn: a tiny cell runs end to end, and a finished cell is not trained again."""
 
+import json
 import re
+from pathlib import Path
 
 import pytest
 
@@ -50,3 +52,23 @@ def test_a_place_border_other_than_the_default_is_its_own_cell_and_record(tmp_pa
     path = tmp_path / "cells.jsonl"
     path.write_text("".join(json.dumps(r) + "\n" for r in (old, new)))
     assert len(report.load_records(path)) == 2  # neither replaces the other
+
+
+def test_the_unet_head_is_in_the_records_of_equivariant_cells_and_an_older_run_is_not_taken_for_a_cell(tmp_path):
+    from etn.config import TrainConfig
+    from etn.run import config_path
+
+    eq, tr = learn.grid(["block-insertion"], [1], ["equivariant", "transporter"], 10, 5, 1, root=tmp_path)
+    (relu,) = learn.grid(["block-insertion"], [1], ["equivariant"], 10, 5, 1, root=tmp_path, unet_head_input="relu")
+    assert relu.out == eq.out + "-head-relu"
+    cell = learn.LearnCell("block-insertion", "equivariant", 1, 10, 1.0, 1.0, 10, 1.0, 5.0, None)
+    assert learn.cell_record(eq, cell, 1)["unet_head_input"] == "sum"
+    assert learn.cell_record(relu, cell, 1)["unet_head_input"] == "relu"
+    assert "unet_head_input" not in learn.cell_record(tr, cell, 1)  # the Transporter has no equivariant U-Net
+    # a run folder saved before the field (its networks read the relu) is refused, not reported as this cell
+    config_path(Path(eq.out)).parent.mkdir(parents=True)
+    old = {k: v for k, v in eq.to_dict().items() if k != "unet_head_input"}
+    config_path(Path(eq.out)).write_text(json.dumps(old))
+    assert TrainConfig.load(config_path(Path(eq.out))).unet_head_input == "relu"
+    with pytest.raises(ValueError, match="unet_head_input \\(saved 'relu', now 'sum'\\)"):
+        learn.finished_cell(eq, 1)

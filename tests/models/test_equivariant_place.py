@@ -147,9 +147,11 @@ def _steps_to_learn_one_sample(model, steps=30):
 
 def test_logit_scale_lets_one_sample_be_learned_in_a_few_steps():
     """The 1/sqrt(k S^2) temperature learns a sample in < 30 steps; the old 1/(k S^2) does not."""
-    # zero padding, as when the temperature was chosen: with replicate padding this random toy
-    # sample is learned in 19 steps against 29 (zeros: 17 against 37), too close for a 30-step cap
-    config = ModelConfig(group_order=4, unet_widths=(2, 2, 2, 2, 2), crop_size=16, n_rotations=8, padding="zeros")
+    # zero padding and the relu head, as when the temperature was chosen: this one toy sample is too
+    # close to the 30-step cap otherwise (over seeds 0-5, with a 100-step cap, the mean steps are
+    # 23 against 47 with zeros and the relu head, 24 against 36 with the sum head)
+    config = ModelConfig(group_order=4, unet_widths=(2, 2, 2, 2, 2), crop_size=16, n_rotations=8, padding="zeros",
+                         unet_head_input="relu")
     torch.manual_seed(0)
     model = EquivariantPlace(config)
     assert model.scale == pytest.approx(1 / math.sqrt(config.place_channels * 17 * 17))

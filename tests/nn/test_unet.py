@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from etn.nn.equivariant import PADDINGS
-from etn.nn.unet import EquivariantUNet
+from etn.nn.unet import HEAD_INPUTS, EquivariantUNet
 
 SMALL = (2, 2, 3, 3, 4)
 
@@ -13,14 +13,15 @@ def rot(x, k=1):
     return torch.rot90(x, k, dims=(-2, -1))
 
 
+@pytest.mark.parametrize("head_input", HEAD_INPUTS)
 @pytest.mark.parametrize("padding", PADDINGS)
 @pytest.mark.parametrize(
     "n,quarters,h,w",
     [(4, 1, 64, 64), (4, 1, 65, 65), (4, 1, 32, 48), (8, 1, 32, 32), (6, 2, 64, 48), (6, 2, 33, 33)],
 )
-def test_unet_equivariance(n, quarters, h, w, padding):
+def test_unet_equivariance(n, quarters, h, w, padding, head_input):
     torch.manual_seed(0)
-    net = EquivariantUNet(n, 4, 2, SMALL, padding=padding).double()
+    net = EquivariantUNet(n, 4, 2, SMALL, padding=padding, head_input=head_input).double()
     x = torch.randn(2, 4, h, w, dtype=torch.float64)
     y = net(x)
     assert y.shape == (2, 2, h, w)
@@ -79,3 +80,32 @@ def test_batch_matches_single_and_gradients_flow():
     y.square().mean().backward()
     assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in net.parameters())
     assert set(k.split(".")[-1] for k in net.state_dict()) <= {"weight", "bias"}
+
+
+def _switch_off_last_block(net):
+    # every unit of the last decoder block negative on every input: the fault seen in a lite psi
+    with torch.no_grad():
+        last = net.dec[-1]
+        last.conv2.bias.fill_(-1e3)
+
+
+def test_a_sum_head_keeps_the_output_and_its_gradient_when_the_last_block_switches_off():
+    torch.manual_seed(0)
+    x = torch.randn(2, 4, 32, 32)
+    outputs = {}
+    for head_input in HEAD_INPUTS:
+        torch.manual_seed(1)
+        net = EquivariantUNet(6, 4, 1, SMALL, head_input=head_input)
+        _switch_off_last_block(net)
+        y = net(x)
+        y.square().mean().backward()
+        outputs[head_input] = (float((y.max() - y.min()).detach()), float(net.lift.weight.grad.abs().sum()))
+    spread, lift_grad = outputs["relu"]
+    assert spread == 0 and lift_grad == 0  # "relu": constant (the head's bias) and no gradient upstream
+    spread, lift_grad = outputs["sum"]
+    assert spread > 1e-3 and lift_grad > 0
+
+
+def test_the_head_input_is_checked():
+    with pytest.raises(ValueError, match="head_input must be one of sum, relu, got 'tanh'"):
+        EquivariantUNet(4, 4, 1, SMALL, head_input="tanh")

@@ -112,6 +112,23 @@ def test_place_border_is_saved_with_the_run_and_reaches_the_equivariant_place():
         TrainConfig(task="block-insertion", data="d", out="o", place_border="edge")
 
 
+def test_unet_head_input_is_saved_with_the_run_and_older_runs_keep_the_relu_head():
+    from etn.agents.registry import build_agent
+    from etn.nn.unet import EquivariantUNet
+
+    def heads(config):
+        agent, _ = build_agent(config)
+        return {m.head_input for m in agent.modules() if isinstance(m, EquivariantUNet)}
+
+    c = TrainConfig(task="block-insertion", data="d", out="o")
+    assert c.unet_head_input == "sum" and heads(c) == {"sum"}
+    older = {k: v for k, v in c.to_dict().items() if k != "unet_head_input"}  # a run saved before the field
+    assert heads(TrainConfig.from_dict(older)) == {"relu"}
+    assert c.differences(TrainConfig.from_dict(older)) == ["unet_head_input"]
+    with pytest.raises(ValueError, match="unet_head_input must be one of sum, relu, got 'tanh'"):
+        TrainConfig(task="block-insertion", data="d", out="o", unet_head_input="tanh")
+
+
 def test_cosine_schedule_decays_from_lr_to_its_floor_and_fixes_the_run_length():
     from etn.config import COSINE_FLOOR
 

@@ -125,13 +125,14 @@ def inputs_of(name: str) -> str:
 
 def unused_settings(name: str) -> tuple[str, ...]:
     """The equivariant networks' ``TrainConfig`` settings that agent ``name``'s networks never
-    see: "padding" reaches only equivariant parts (the Transporter parts zero-pad, as in Ravens;
-    the other kinds have none), "place_border" only an equivariant place."""
+    see: "padding" and "unet_head_input" reach only equivariant parts (the Transporter parts
+    zero-pad, as in Ravens, and have no equivariant U-Net; the other kinds have neither),
+    "place_border" only an equivariant place."""
     s = spec(name)
     pick_place = s.kind == "pick-place"
     unused = []
     if not (pick_place and "equivariant" in (s.pick, s.place)):
-        unused.append("padding")
+        unused += ["padding", "unet_head_input"]
     if not (pick_place and s.place == "equivariant"):
         unused.append("place_border")
     return tuple(unused)
@@ -140,7 +141,8 @@ def unused_settings(name: str) -> tuple[str, ...]:
 def build_networks(name: str, size: str = "default", **model_fields: str | None) -> dict[str, nn.Module]:
     """The modules ("pick", "place", maybe "pick_angle") of pick-place agent ``name`` at ``size``;
     ``model_fields``: the equivariant parts' ``ModelConfig`` fields a run sets
-    (``TrainConfig.model_fields``: padding, place_border; None or absent: ModelConfig's default)."""
+    (``TrainConfig.model_fields``: padding, place_border, unet_head_input; None or absent: ModelConfig's
+    default)."""
     s = spec(name)
     if s.kind != "pick-place":
         raise ValueError(f"agent {name!r} is a {s.kind} agent, not a pick/place network combination; "

@@ -86,9 +86,10 @@ def run(
     workers: int = 1,
     progress: bool = True,
     place_border: str = TrainConfig.place_border,
+    unet_head_input: str = TrainConfig.unet_head_input,
 ) -> list[ConvergePoint]:
-    """Train and evaluate the grid; returns every point (cached ones included). ``place_border``:
-    ``TrainConfig.place_border`` of every run."""
+    """Train and evaluate the grid; returns every point (cached ones included). ``place_border``,
+    ``unet_head_input``: those ``TrainConfig`` fields of every run."""
     from etn.bench.learn import ensure_demos
     from etn.evaluate import evaluate_agent
     from etn.policy import load_agent
@@ -116,7 +117,7 @@ def run(
                                 config = TrainConfig(
                                     task=task, data=str(data), out=str(out), agent=agent, size=size, demos=n,
                                     steps=step, batch_size=batch_size, lr=lr, seed=seed, device=device,
-                                    save_every=step, place_border=place_border,
+                                    save_every=step, place_border=place_border, unet_head_input=unet_head_input,
                                 )
                                 summary = train(config, progress=progress)
                                 # training time from step 0: this call's loop plus the earlier points'

@@ -85,6 +85,7 @@ def grid(
     eval_workers: int = 1,
     stop_at: float | None = 1.0,
     place_border: str = TrainConfig.place_border,
+    unet_head_input: str = TrainConfig.unet_head_input,
 ) -> list[TrainConfig]:
     """The cells of the benchmark, one ``TrainConfig`` each, task by task (the table's order).
 
@@ -93,7 +94,7 @@ def grid(
     ``ValueError`` naming the valid ones, before anything runs. ``stop_at`` (``TrainConfig``):
     by default a cell stops at its first perfect validation score, which its best checkpoint
     would be anyway (ties go to the earliest); None trains every cell for all ``steps``.
-    ``place_border``: ``TrainConfig.place_border`` of every cell.
+    ``place_border``, ``unet_head_input``: those ``TrainConfig`` fields of every cell.
     """
     from etn.agents.registry import spec
     from etn.tasks.registry import task_class
@@ -106,28 +107,49 @@ def grid(
     # runs with other settings than the defaults get their own folders
     settings = ("" if lr == DEFAULT_LR else f"-lr{lr:g}") + ("" if lr_schedule == "constant" else f"-{lr_schedule}")
     settings += "" if place_border == TrainConfig.place_border else f"-border-{place_border}"
+    settings += "" if unet_head_input == TrainConfig.unet_head_input else f"-head-{unet_head_input}"
     return [
         TrainConfig(
             task=task, data=str(demo_folder(root, task)), agent=agent, size=size, demos=n, steps=steps,
             out=str(root / "runs" / f"{task}-{agent}-{n}demos-{steps}steps-s{seed}{settings}"),
             batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, seed=seed, device=device,
             eval_every=eval_every, eval_episodes=eval_episodes, eval_workers=eval_workers, stop_at=stop_at,
-            place_border=place_border,
+            place_border=place_border, unet_head_input=unet_head_input,
         )
         for task in tasks for n in demos for agent in agents
     ]
 
 
 def finished_cell(config: TrainConfig, test_episodes: int) -> LearnCell | None:
-    """The stored result of ``config``'s cell, if it finished with ``test_episodes`` test episodes."""
-    return _cached_cell(Path(config.out), test_episodes)
+    """The stored result of ``config``'s cell, if it finished with ``test_episodes`` test episodes.
+
+    ``ValueError`` when the folder's run has other networks (``TrainConfig.MODEL_FIELDS`` that the
+    agent uses, e.g. a run saved before a default changed), rather than its result passing for this cell's.
+    """
+    from etn.agents.registry import unused_settings
+    from etn.run import config_path
+
+    out = Path(config.out)
+    if config_path(out).exists():
+        saved = TrainConfig.load(config_path(out))
+        diff = [k for k in TrainConfig.MODEL_FIELDS
+                if k not in unused_settings(config.agent) and getattr(saved, k) != getattr(config, k)]
+        if diff:
+            what = ", ".join(f"{k} (saved {getattr(saved, k)!r}, now {getattr(config, k)!r})" for k in diff)
+            raise ValueError(f"{out} holds a run with other networks (differs in: {what}); use another --root, "
+                             "or the saved values")
+    return _cached_cell(out, test_episodes)
 
 
 def cell_record(config: TrainConfig, cell: LearnCell, test_episodes: int) -> dict:
     """``cell`` of ``config`` as a learn record (``etn.bench.report``: settings, test score, validation curve)."""
     from etn.run import eval_curve
 
+    from etn.agents.registry import unused_settings
+
     extra = {} if config.place_border == TrainConfig.place_border else {"place_border": config.place_border}
+    if "unet_head_input" not in unused_settings(config.agent):  # absent: "relu", every record before the field
+        extra["unet_head_input"] = config.unet_head_input
     return {
         **extra, "task": cell.task, "agent": cell.agent, "demos": cell.demos, "steps": cell.steps,
         "batch_size": config.batch_size, "lr": config.lr, "size": config.size, "seed": config.seed,
@@ -195,6 +217,7 @@ def run(
     record: str | Path | None = None,
     stop_at: float | None = 1.0,
     place_border: str = TrainConfig.place_border,
+    unet_head_input: str = TrainConfig.unet_head_input,
 ) -> list[LearnCell]:
     """Every cell of the grid in this process, one after another (``etn.bench.ray_grid``: on Ray).
 
@@ -203,7 +226,7 @@ def run(
     already (``keep_record``; the format: ``etn.bench.report``).
     """
     configs = grid(tasks, demos, agents, steps, eval_every, eval_episodes, root, batch_size, size, seed, device,
-                   lr, lr_schedule, eval_workers, stop_at, place_border)
+                   lr, lr_schedule, eval_workers, stop_at, place_border, unet_head_input)
     cells: list[LearnCell] = []
     for task in tasks:
         mine = [c for c in configs if c.task == task]

@@ -32,11 +32,13 @@ from pathlib import Path
 from etn.bench.paper import SOURCES, paper_value, task_order
 
 REQUIRED = ("task", "agent", "demos", "steps", "test_reward", "test_episodes", "best_step")
-#: place_border is written only when a cell's differs from ``TrainConfig.place_border`` (None: the default)
+#: place_border is written only when a cell's differs from ``TrainConfig.place_border`` (None: the default);
+#: unet_head_input for every agent with an equivariant U-Net (None: "relu", every record before the field)
 OPTIONAL = ("batch_size", "lr", "size", "seed", "test_solved", "validation", "train_minutes", "commit",
-            "place_border")
+            "place_border", "unet_head_input")
 #: The fields that say which measurement a record is (a later record with the same ones replaces it).
-IDENTITY = ("task", "agent", "demos", "steps", "batch_size", "lr", "size", "seed", "place_border")
+IDENTITY = ("task", "agent", "demos", "steps", "batch_size", "lr", "size", "seed", "place_border",
+            "unet_head_input")
 
 
 def source_commit() -> str | None:

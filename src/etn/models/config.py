@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from etn.nn.equivariant import PADDINGS
+from etn.nn.unet import HEAD_INPUTS
 
 #: Where the place model pads the scene by the crop radius (``ModelConfig.place_border``).
 PLACE_BORDERS = ("input", "features")
@@ -39,6 +40,10 @@ class ModelConfig:
         fewer pixels through phi, ~10% off a lite training step, and kernels reaching past
         the workspace meet zeros instead of features of a made-up frame) or "input" (phi runs
         on the scene padded by r, phi(pad(o)), as the authors and Ravens do).
+    unet_head_input: what the last conv of f_p, phi and psi reads (``etn.nn.unet.HEAD_INPUTS``):
+        "sum" (the default: the last residual block before its ReLU, so that a network cannot
+        go constant when that block's units all switch off) or "relu" (after it: every run
+        saved before this field, ``etn.config.TrainConfig.from_dict``).
     """
 
     group_order: int = 6
@@ -54,12 +59,15 @@ class ModelConfig:
     in_channels: int = 4
     padding: str = "replicate"
     place_border: str = "features"
+    unet_head_input: str = "sum"
 
     def __post_init__(self):
         if self.padding not in PADDINGS:
             raise ValueError(f"padding must be one of {', '.join(PADDINGS)}, got {self.padding!r}")
         if self.place_border not in PLACE_BORDERS:
             raise ValueError(f"place_border must be one of {', '.join(PLACE_BORDERS)}, got {self.place_border!r}")
+        if self.unet_head_input not in HEAD_INPUTS:
+            raise ValueError(f"unet_head_input must be one of {', '.join(HEAD_INPUTS)}, got {self.unet_head_input!r}")
         if self.crop_size % 16:
             raise ValueError(f"crop_size must be a multiple of 16 (U-Net on s+1 pixels), got {self.crop_size}")
         if self.angle_crop_size % 2:

@@ -23,7 +23,8 @@ class EquivariantPick(nn.Module):
         super().__init__()
         self.config = config or ModelConfig()
         c = self.config
-        self.net = EquivariantUNet(c.group_order, c.in_channels, 1, c.unet_widths, c.kernel_size, c.padding)
+        self.net = EquivariantUNet(c.group_order, c.in_channels, 1, c.unet_widths, c.kernel_size, c.padding,
+                                   c.unet_head_input)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(obs)[:, 0]

@@ -52,8 +52,10 @@ class EquivariantPlace(nn.Module):
         c = self.config
         self.radius = c.crop_size // 2
         self.n_rotations = c.n_rotations
-        self.phi = EquivariantUNet(c.group_order, c.in_channels, c.place_channels, c.unet_widths, c.kernel_size, c.padding)
-        self.psi = EquivariantUNet(c.group_order, c.in_channels, c.place_channels, c.unet_widths, c.kernel_size, c.padding)
+        self.phi = EquivariantUNet(c.group_order, c.in_channels, c.place_channels, c.unet_widths, c.kernel_size,
+                                   c.padding, c.unet_head_input)
+        self.psi = EquivariantUNet(c.group_order, c.in_channels, c.place_channels, c.unet_widths, c.kernel_size,
+                                   c.padding, c.unet_head_input)
         side = 2 * self.radius + 1
         self.scale = 1.0 / math.sqrt(c.place_channels * side * side)
         # Psi's support must not depend on the rotation: rotating a square kernel cuts its

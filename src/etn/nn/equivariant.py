@@ -262,6 +262,8 @@ class EquivariantConv(nn.Module):
 class ResidualBlock(nn.Module):
     """relu(conv2(relu(conv1(x))) + skip(x)), all fields of one ``kind``.
 
+    ``forward(x, relu=False)`` returns the sum before its last ReLU, conv2(...) + skip(x).
+
     x (B, in_fields * |kind|, H, W) -> (B, out_fields * |kind|, H, W). ``skip`` is the
     identity when in_fields == out_fields, else an equivariant 1x1 conv. ReLU acts
     pointwise on channels, which commutes with the channel permutations of regular and
@@ -280,9 +282,9 @@ class ResidualBlock(nn.Module):
             else EquivariantConv(n, kind, in_fields, kind, out_fields, 1, padding=padding)
         )
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        y = self.conv2(F.relu(self.conv1(x)))
-        return F.relu(y + self.skip(x))
+    def forward(self, x: torch.Tensor, relu: bool = True) -> torch.Tensor:
+        y = self.conv2(F.relu(self.conv1(x))) + self.skip(x)
+        return F.relu(y) if relu else y
 
 
 def _pool_axis(size: int) -> tuple[int, int]:

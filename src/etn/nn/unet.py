@@ -13,6 +13,14 @@ Architecture (18 equivariant conv layers, "Model Architecture Details" of the pa
     d0 = Res(cat(up(d1), x0))     w1 + w0 -> w0                               H
     out = head(d0)                w0 regular -> out_channels trivial (3x3 conv)
 
+The head reads d0 before or after its block's last ReLU (``head_input``, ``HEAD_INPUTS``):
+"sum" (the default) reads the block's y + skip(x); "relu" reads relu(y + skip(x)). With "relu"
+the whole network goes constant, and gets no gradient again, once every unit of that last
+block is off on every pixel (w0 fields, so w0 independent units per pixel: 4 in the lite
+preset): its output is the head's bias. That happened to psi of a lite goal-stack agent at one
+of 16 initialisation seeds (off from step 10 on), leaving the place angle known only mod 90
+degrees. With "sum" the head always sees the input through the concatenation skips.
+
 with ``widths = (w0, w1, w2, w3, w4)`` in *regular fields* (channels = fields * n),
 Res = two 3x3 equivariant convs + skip, max-pooling in the encoder and bilinear
 upsampling in the decoder (concatenation skips, a direct sum of regular fields).
@@ -33,7 +41,10 @@ import torch.nn.functional as F
 
 from etn.nn.equivariant import REGULAR, TRIVIAL, EquivariantConv, ResidualBlock, max_pool, upsample
 
-__all__ = ["EquivariantUNet", "check_unet_size"]
+__all__ = ["HEAD_INPUTS", "EquivariantUNet", "check_unet_size"]
+
+#: what the head reads from the last decoder block (module docstring)
+HEAD_INPUTS = ("sum", "relu")
 
 
 def check_unet_size(h: int, w: int) -> None:
@@ -57,6 +68,7 @@ class EquivariantUNet(nn.Module):
     widths: regular fields per level (w0..w4), see the module docstring.
     kernel_size: of the lifting conv and of the residual convs (odd).
     padding: of every conv, one of ``etn.nn.equivariant.PADDINGS``.
+    head_input: ``HEAD_INPUTS``: the last block's sum y + skip(x) ("sum") or its ReLU ("relu").
 
     forward: x (B, in_channels, H, W) float -> (B, out_channels, H, W).
     Equivariance: f(rot90(x, k)) == rot90(f(x), k) whenever 90*k degrees is in C_n.
@@ -70,12 +82,16 @@ class EquivariantUNet(nn.Module):
         widths: tuple[int, int, int, int, int] = (8, 16, 32, 64, 64),
         kernel_size: int = 3,
         padding: str = "zeros",
+        head_input: str = "sum",
     ):
         super().__init__()
+        if head_input not in HEAD_INPUTS:
+            raise ValueError(f"head_input must be one of {', '.join(HEAD_INPUTS)}, got {head_input!r}")
         if len(widths) != 5:
             raise ValueError(f"widths must have 5 entries (w0..w4), got {widths}")
         w0, w1, w2, w3, w4 = widths
         self.n, self.in_channels, self.out_channels, self.widths = n, in_channels, out_channels, tuple(widths)
+        self.head_input = head_input
         self.lift = EquivariantConv(n, TRIVIAL, in_channels, REGULAR, w0, kernel_size, padding=padding)
         self.enc = nn.ModuleList(
             [
@@ -101,7 +117,8 @@ class EquivariantUNet(nn.Module):
             h = block(max_pool(h))
             skips.append(h)
         skips.pop()  # the bottleneck output is h itself
-        for block in self.dec:
+        for i, block in enumerate(self.dec):
             s = skips.pop()
-            h = block(torch.cat((upsample(h, s.shape[-2:]), s), dim=1))
+            last = i == len(self.dec) - 1
+            h = block(torch.cat((upsample(h, s.shape[-2:]), s), dim=1), relu=not last or self.head_input == "relu")
         return self.head(h)
