@@ -107,5 +107,5 @@ def test_a_sum_head_keeps_the_output_and_its_gradient_when_the_last_block_switch
 
 
 def test_the_head_input_is_checked():
-    with pytest.raises(ValueError, match="head_input must be one of sum, relu, got 'tanh'"):
+    with pytest.raises(ValueError, match="head_input must be one of sum, relu, leaky, got 'tanh'"):
         EquivariantUNet(4, 4, 1, SMALL, head_input="tanh")

@@ -44,7 +44,9 @@ from etn.nn.equivariant import REGULAR, TRIVIAL, EquivariantConv, ResidualBlock,
 __all__ = ["HEAD_INPUTS", "EquivariantUNet", "check_unet_size"]
 
 #: what the head reads from the last decoder block (module docstring)
-HEAD_INPUTS = ("sum", "relu")
+HEAD_INPUTS = ("sum", "relu", "leaky")
+#: the negative slope of the "leaky" head input
+LEAKY_SLOPE = 0.01
 
 
 def check_unet_size(h: int, w: int) -> None:
@@ -120,5 +122,9 @@ class EquivariantUNet(nn.Module):
         for i, block in enumerate(self.dec):
             s = skips.pop()
             last = i == len(self.dec) - 1
-            h = block(torch.cat((upsample(h, s.shape[-2:]), s), dim=1), relu=not last or self.head_input == "relu")
+            h = block(torch.cat((upsample(h, s.shape[-2:]), s), dim=1), relu=not last)
+        if self.head_input == "relu":
+            h = F.relu(h)
+        elif self.head_input == "leaky":
+            h = F.leaky_relu(h, LEAKY_SLOPE)
         return self.head(h)
