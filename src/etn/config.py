@@ -70,8 +70,8 @@ class TrainConfig:
     #: field existed did, ``from_dict``)
     place_border: str = "features"
     #: what the last conv of the equivariant U-Nets reads (``etn.nn.unet.HEAD_INPUTS``):
-    #: ``ModelConfig.unet_head_input``'s default, "sum" (the last block before its ReLU), or
-    #: "relu" (after it: what every run saved before this field existed did, ``from_dict``)
+    #: ``ModelConfig.unet_head_input``'s default, "sum" (the last block before its ReLU), "leaky",
+    #: or "relu" (after it: what every run saved before this field existed did, ``from_dict``)
     unet_head_input: str = "sum"
     version: int = field(default=1)
 

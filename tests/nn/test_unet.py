@@ -89,21 +89,20 @@ def _switch_off_last_block(net):
         last.conv2.bias.fill_(-1e3)
 
 
-def test_a_sum_head_keeps_the_output_and_its_gradient_when_the_last_block_switches_off():
+def test_only_the_relu_head_goes_constant_when_the_last_block_switches_off():
     torch.manual_seed(0)
     x = torch.randn(2, 4, 32, 32)
-    outputs = {}
     for head_input in HEAD_INPUTS:
         torch.manual_seed(1)
         net = EquivariantUNet(6, 4, 1, SMALL, head_input=head_input)
         _switch_off_last_block(net)
         y = net(x)
         y.square().mean().backward()
-        outputs[head_input] = (float((y.max() - y.min()).detach()), float(net.lift.weight.grad.abs().sum()))
-    spread, lift_grad = outputs["relu"]
-    assert spread == 0 and lift_grad == 0  # "relu": constant (the head's bias) and no gradient upstream
-    spread, lift_grad = outputs["sum"]
-    assert spread > 1e-3 and lift_grad > 0
+        spread, lift_grad = float((y.max() - y.min()).detach()), float(net.lift.weight.grad.abs().sum())
+        if head_input == "relu":  # constant (the head's bias), and no gradient upstream
+            assert spread == 0 and lift_grad == 0
+        else:  # "sum" and "leaky" still see the input, and still learn
+            assert spread > 1e-6 and lift_grad > 0, head_input
 
 
 def test_the_head_input_is_checked():

@@ -42,8 +42,8 @@ class ModelConfig:
         on the scene padded by r, phi(pad(o)), as the authors and Ravens do).
     unet_head_input: what the last conv of f_p, phi and psi reads (``etn.nn.unet.HEAD_INPUTS``):
         "sum" (the default: the last residual block before its ReLU, so that a network cannot
-        go constant when that block's units all switch off) or "relu" (after it: every run
-        saved before this field, ``etn.config.TrainConfig.from_dict``).
+        go constant when that block's units all switch off), "leaky" (its leaky ReLU) or "relu"
+        (after it: every run saved before this field, ``etn.config.TrainConfig.from_dict``).
     """
 
     group_order: int = 6

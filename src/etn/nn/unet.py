@@ -13,17 +13,18 @@ Architecture (18 equivariant conv layers, "Model Architecture Details" of the pa
     d0 = Res(cat(up(d1), x0))     w1 + w0 -> w0                               H
     out = head(d0)                w0 regular -> out_channels trivial (3x3 conv)
 
-The head reads d0 before or after its block's last ReLU (``head_input``, ``HEAD_INPUTS``):
-"sum" (the default) reads the block's y + skip(x); "relu" reads relu(y + skip(x)). With "relu"
-the whole network goes constant, and gets no gradient again, once every unit of that last
-block is off on every pixel (w0 fields, so w0 independent units per pixel: 4 in the lite
-preset): its output is the head's bias. That happened to psi of a lite goal-stack agent at one
-of 16 initialisation seeds (off from step 10 on), leaving the place angle known only mod 90
-degrees. With "sum" the head always sees the input through the concatenation skips.
-
 with ``widths = (w0, w1, w2, w3, w4)`` in *regular fields* (channels = fields * n),
 Res = two 3x3 equivariant convs + skip, max-pooling in the encoder and bilinear
 upsampling in the decoder (concatenation skips, a direct sum of regular fields).
+
+What the head reads (``head_input``, ``HEAD_INPUTS``): "sum" (the default), the last block's
+y + skip(x) before its ReLU; "relu", relu(y + skip(x)); "leaky", leaky_relu(y + skip(x)) with
+slope ``LEAKY_SLOPE``. With "relu" the whole network goes constant, and gets no gradient again,
+once every unit of that last block is off on every pixel (w0 fields, so w0 independent units per
+pixel: 4 in the lite preset): its output is the head's bias. That happened to psi of a lite
+goal-stack agent at one of 16 initialisation seeds (off from step 10 on), leaving the place angle
+known only mod 90 degrees. With "sum" (or "leaky") the head always sees the input through the
+concatenation skips, and its gradient reaches every layer.
 
 Input sizes: each of H, W must be 0 or 1 modulo 16 (a ``ValueError`` otherwise; the
 network does not pad). Even axes (e.g. 320, 160, 384) pool 2x2 and upsample with
@@ -70,7 +71,8 @@ class EquivariantUNet(nn.Module):
     widths: regular fields per level (w0..w4), see the module docstring.
     kernel_size: of the lifting conv and of the residual convs (odd).
     padding: of every conv, one of ``etn.nn.equivariant.PADDINGS``.
-    head_input: ``HEAD_INPUTS``: the last block's sum y + skip(x) ("sum") or its ReLU ("relu").
+    head_input: ``HEAD_INPUTS``: the last block's sum y + skip(x) ("sum"), its ReLU ("relu") or
+        its leaky ReLU ("leaky").
 
     forward: x (B, in_channels, H, W) float -> (B, out_channels, H, W).
     Equivariance: f(rot90(x, k)) == rot90(f(x), k) whenever 90*k degrees is in C_n.
