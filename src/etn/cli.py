@@ -149,8 +149,8 @@ def train(
                                      "the crop radius: input (phi on the padded scene, the authors') or features "
                                      "(phi on the scene, its features padded: faster)"),
     unet_head_input: str = typer.Option(TrainConfig.unet_head_input, help="what the equivariant U-Nets' last conv "
-                                        "reads: sum (the last block before its ReLU, so a net cannot go constant), "
-                                        "leaky (its leaky ReLU) or relu (after it, as runs before this option)"),
+                                        "reads: leaky (the last block's leaky ReLU, so a net cannot go constant), "
+                                        "sum (before its ReLU) or relu (as runs before this option)"),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
     threads: Optional[int] = typer.Option(None, min=1, help="torch intra-op threads (default: torch's, one per core)"),
     ddp: int = typer.Option(0, min=0, help="data-parallel training in N processes on this machine (torchrun; gloo "

@@ -70,9 +70,9 @@ class TrainConfig:
     #: field existed did, ``from_dict``)
     place_border: str = "features"
     #: what the last conv of the equivariant U-Nets reads (``etn.nn.unet.HEAD_INPUTS``):
-    #: ``ModelConfig.unet_head_input``'s default, "sum" (the last block before its ReLU), "leaky",
-    #: or "relu" (after it: what every run saved before this field existed did, ``from_dict``)
-    unet_head_input: str = "sum"
+    #: ``ModelConfig.unet_head_input``'s default, "leaky" (the last block's leaky ReLU), "sum"
+    #: (before its ReLU), or "relu" (what every run saved before this field existed did, ``from_dict``)
+    unet_head_input: str = "leaky"
     version: int = field(default=1)
 
     #: fields that may differ when a run is resumed (they do not change the model or data)

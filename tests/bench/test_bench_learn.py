@@ -62,7 +62,7 @@ def test_the_unet_head_is_in_the_records_of_equivariant_cells_and_an_older_run_i
     (relu,) = learn.grid(["block-insertion"], [1], ["equivariant"], 10, 5, 1, root=tmp_path, unet_head_input="relu")
     assert relu.out == eq.out + "-head-relu"
     cell = learn.LearnCell("block-insertion", "equivariant", 1, 10, 1.0, 1.0, 10, 1.0, 5.0, None)
-    assert learn.cell_record(eq, cell, 1)["unet_head_input"] == "sum"
+    assert learn.cell_record(eq, cell, 1)["unet_head_input"] == "leaky"
     assert learn.cell_record(relu, cell, 1)["unet_head_input"] == "relu"
     assert "unet_head_input" not in learn.cell_record(tr, cell, 1)  # the Transporter has no equivariant U-Net
     # a run folder saved before the field (its networks read the relu) is refused, not reported as this cell
@@ -70,5 +70,5 @@ def test_the_unet_head_is_in_the_records_of_equivariant_cells_and_an_older_run_i
     old = {k: v for k, v in eq.to_dict().items() if k != "unet_head_input"}
     config_path(Path(eq.out)).write_text(json.dumps(old))
     assert TrainConfig.load(config_path(Path(eq.out))).unet_head_input == "relu"
-    with pytest.raises(ValueError, match="unet_head_input \\(saved 'relu', now 'sum'\\)"):
+    with pytest.raises(ValueError, match="unet_head_input \\(saved 'relu', now 'leaky'\\)"):
         learn.finished_cell(eq, 1)

@@ -106,5 +106,5 @@ def test_only_the_relu_head_goes_constant_when_the_last_block_switches_off():
 
 
 def test_the_head_input_is_checked():
-    with pytest.raises(ValueError, match="head_input must be one of sum, relu, leaky, got 'tanh'"):
+    with pytest.raises(ValueError, match="head_input must be one of leaky, relu, sum, got 'tanh'"):
         EquivariantUNet(4, 4, 1, SMALL, head_input="tanh")

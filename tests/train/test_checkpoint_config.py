@@ -121,11 +121,11 @@ def test_unet_head_input_is_saved_with_the_run_and_older_runs_keep_the_relu_head
         return {m.head_input for m in agent.modules() if isinstance(m, EquivariantUNet)}
 
     c = TrainConfig(task="block-insertion", data="d", out="o")
-    assert c.unet_head_input == "sum" and heads(c) == {"sum"}
+    assert c.unet_head_input == "leaky" and heads(c) == {"leaky"}
     older = {k: v for k, v in c.to_dict().items() if k != "unet_head_input"}  # a run saved before the field
     assert heads(TrainConfig.from_dict(older)) == {"relu"}
     assert c.differences(TrainConfig.from_dict(older)) == ["unet_head_input"]
-    with pytest.raises(ValueError, match="unet_head_input must be one of sum, relu, leaky, got 'tanh'"):
+    with pytest.raises(ValueError, match="unet_head_input must be one of leaky, relu, sum, got 'tanh'"):
         TrainConfig(task="block-insertion", data="d", out="o", unet_head_input="tanh")
 
 

@@ -41,9 +41,9 @@ class ModelConfig:
         the workspace meet zeros instead of features of a made-up frame) or "input" (phi runs
         on the scene padded by r, phi(pad(o)), as the authors and Ravens do).
     unet_head_input: what the last conv of f_p, phi and psi reads (``etn.nn.unet.HEAD_INPUTS``):
-        "sum" (the default: the last residual block before its ReLU, so that a network cannot
-        go constant when that block's units all switch off), "leaky" (its leaky ReLU) or "relu"
-        (after it: every run saved before this field, ``etn.config.TrainConfig.from_dict``).
+        "leaky" (the default: the last residual block's leaky ReLU, so that a network cannot go
+        constant when that block's units all switch off), "sum" (before its ReLU) or "relu"
+        (every run saved before this field, ``etn.config.TrainConfig.from_dict``).
     """
 
     group_order: int = 6
@@ -59,7 +59,7 @@ class ModelConfig:
     in_channels: int = 4
     padding: str = "replicate"
     place_border: str = "features"
-    unet_head_input: str = "sum"
+    unet_head_input: str = "leaky"
 
     def __post_init__(self):
         if self.padding not in PADDINGS:

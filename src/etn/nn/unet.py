@@ -17,14 +17,17 @@ with ``widths = (w0, w1, w2, w3, w4)`` in *regular fields* (channels = fields * 
 Res = two 3x3 equivariant convs + skip, max-pooling in the encoder and bilinear
 upsampling in the decoder (concatenation skips, a direct sum of regular fields).
 
-What the head reads (``head_input``, ``HEAD_INPUTS``): "sum" (the default), the last block's
-y + skip(x) before its ReLU; "relu", relu(y + skip(x)); "leaky", leaky_relu(y + skip(x)) with
-slope ``LEAKY_SLOPE``. With "relu" the whole network goes constant, and gets no gradient again,
+What the head reads (``head_input``, ``HEAD_INPUTS``): "leaky" (the default),
+leaky_relu(y + skip(x)) of the last block with slope ``LEAKY_SLOPE``; "relu", relu(y + skip(x));
+"sum", y + skip(x). With "relu" the whole network goes constant, and gets no gradient again,
 once every unit of that last block is off on every pixel (w0 fields, so w0 independent units per
 pixel: 4 in the lite preset): its output is the head's bias. That happened to psi of a lite
 goal-stack agent at one of 16 initialisation seeds (off from step 10 on), leaving the place angle
-known only mod 90 degrees. With "sum" (or "leaky") the head always sees the input through the
-concatenation skips, and its gradient reaches every layer.
+known only mod 90 degrees. With "leaky" (or "sum") the head always sees the input through the
+concatenation skips, and its gradient reaches every layer (scaled by the slope where a unit is
+off, which Adam's per-parameter step size undoes). "leaky" starts as "relu" does (the same
+logit spread at initialisation; "sum" starts with larger place logits, and learned block-insertion
+more slowly over the first 10 steps: the README's "Convergence").
 
 Input sizes: each of H, W must be 0 or 1 modulo 16 (a ``ValueError`` otherwise; the
 network does not pad). Even axes (e.g. 320, 160, 384) pool 2x2 and upsample with
@@ -45,7 +48,7 @@ from etn.nn.equivariant import REGULAR, TRIVIAL, EquivariantConv, ResidualBlock,
 __all__ = ["HEAD_INPUTS", "EquivariantUNet", "check_unet_size"]
 
 #: what the head reads from the last decoder block (module docstring)
-HEAD_INPUTS = ("sum", "relu", "leaky")
+HEAD_INPUTS = ("leaky", "relu", "sum")
 #: the negative slope of the "leaky" head input
 LEAKY_SLOPE = 0.01
 
@@ -71,8 +74,8 @@ class EquivariantUNet(nn.Module):
     widths: regular fields per level (w0..w4), see the module docstring.
     kernel_size: of the lifting conv and of the residual convs (odd).
     padding: of every conv, one of ``etn.nn.equivariant.PADDINGS``.
-    head_input: ``HEAD_INPUTS``: the last block's sum y + skip(x) ("sum"), its ReLU ("relu") or
-        its leaky ReLU ("leaky").
+    head_input: ``HEAD_INPUTS``: the last block's leaky ReLU ("leaky"), its ReLU ("relu") or
+        its sum y + skip(x) before either ("sum").
 
     forward: x (B, in_channels, H, W) float -> (B, out_channels, H, W).
     Equivariance: f(rot90(x, k)) == rot90(f(x), k) whenever 90*k degrees is in C_n.
@@ -86,7 +89,7 @@ class EquivariantUNet(nn.Module):
         widths: tuple[int, int, int, int, int] = (8, 16, 32, 64, 64),
         kernel_size: int = 3,
         padding: str = "zeros",
-        head_input: str = "sum",
+        head_input: str = "leaky",
     ):
         super().__init__()
         if head_input not in HEAD_INPUTS:
