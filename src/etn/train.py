@@ -53,6 +53,23 @@ def check_same_run(config: TrainConfig, out: str | Path) -> None:
                          "or the saved values to resume it")
 
 
+def check_same_networks(out: str | Path, agent: str, model_fields: dict) -> None:
+    """``ValueError`` naming the fields when run folder ``out`` holds a run whose networks differ from
+    ``model_fields`` (``TrainConfig.model_fields``) in a setting agent ``agent`` uses; nothing for a new folder.
+
+    For the benchmarks, which reuse a folder's stored results without training: a run saved before
+    a default changed must not pass for one of the new networks."""
+    config_file = config_path(Path(out))
+    if not config_file.exists():
+        return
+    saved = TrainConfig.load(config_file)
+    diff = [k for k, v in model_fields.items() if k not in unused_settings(agent) and getattr(saved, k) != v]
+    if diff:
+        what = ", ".join(f"{k} (saved {getattr(saved, k)!r}, now {model_fields[k]!r})" for k in diff)
+        raise ValueError(f"{out} holds a run with other networks (differs in: {what}); use another --root, "
+                         "or the saved values")
+
+
 def warn_if_validation_elsewhere(dataset: DemoDataset, config: TrainConfig) -> bool:
     """Warn (``etn.io.warn``) when periodic validation would score data from elsewhere in etn's simulator.
 

@@ -26,6 +26,9 @@ def test_tiny_grid_checkpoints_each_step_caches_and_plots(tmp_path, monkeypatch,
 
     monkeypatch.setattr("etn.train.train", no_training)
     assert converge.run(**kwargs) == points
+    # the stored points belong to the leaky head's networks: asked for the relu head, they are refused, not reused
+    with pytest.raises(ValueError, match="unet_head_input \\(saved 'leaky', now 'relu'\\)"):
+        converge.run(**kwargs, unet_head_input="relu")
 
     assert converge.stored_points(tmp_path) == points  # read back without training
     # the points outlive the run folder as records, with the commit that measured them

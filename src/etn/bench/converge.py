@@ -93,7 +93,7 @@ def run(
     from etn.bench.learn import ensure_demos
     from etn.evaluate import evaluate_agent
     from etn.policy import load_agent
-    from etn.train import train
+    from etn.train import check_same_networks, train
 
     steps = sorted(set(steps))
     if not steps or steps[0] < 1:
@@ -106,6 +106,9 @@ def run(
             for agent in agents:
                 for seed in seeds:
                     out = run_dir(root, task, agent, n, seed)
+                    fields = TrainConfig(task=task, data=str(data), out=str(out), place_border=place_border,
+                                         unet_head_input=unet_head_input).model_fields()
+                    check_same_networks(out, agent, fields)  # its stored points are reused below
                     stored = _load_points(out)
                     for step in steps:
                         key = str(step)

@@ -126,26 +126,16 @@ def finished_cell(config: TrainConfig, test_episodes: int) -> LearnCell | None:
     ``ValueError`` when the folder's run has other networks (``TrainConfig.MODEL_FIELDS`` that the
     agent uses, e.g. a run saved before a default changed), rather than its result passing for this cell's.
     """
-    from etn.agents.registry import unused_settings
-    from etn.run import config_path
+    from etn.train import check_same_networks
 
-    out = Path(config.out)
-    if config_path(out).exists():
-        saved = TrainConfig.load(config_path(out))
-        diff = [k for k in TrainConfig.MODEL_FIELDS
-                if k not in unused_settings(config.agent) and getattr(saved, k) != getattr(config, k)]
-        if diff:
-            what = ", ".join(f"{k} (saved {getattr(saved, k)!r}, now {getattr(config, k)!r})" for k in diff)
-            raise ValueError(f"{out} holds a run with other networks (differs in: {what}); use another --root, "
-                             "or the saved values")
-    return _cached_cell(out, test_episodes)
+    check_same_networks(config.out, config.agent, config.model_fields())
+    return _cached_cell(Path(config.out), test_episodes)
 
 
 def cell_record(config: TrainConfig, cell: LearnCell, test_episodes: int) -> dict:
     """``cell`` of ``config`` as a learn record (``etn.bench.report``: settings, test score, validation curve)."""
-    from etn.run import eval_curve
-
     from etn.agents.registry import unused_settings
+    from etn.run import eval_curve
 
     extra = {} if config.place_border == TrainConfig.place_border else {"place_border": config.place_border}
     if "unet_head_input" not in unused_settings(config.agent):  # absent: "relu", every record before the field
