@@ -415,8 +415,10 @@ def bench_converge(
     root: Path = typer.Option(Path("bench-converge"), help="folder for demos and runs"),
     place_border: str = typer.Option(TrainConfig.place_border, help="the equivariant place's border (etn train "
                                      "--place-border; a root holds one setting: a resume with the other is refused)"),
-    unet_head_input: str = typer.Option(TrainConfig.unet_head_input, help="what the equivariant U-Nets' last conv "
-                                        "reads (etn train --unet-head-input; a root holds one setting)"),
+    unet_head_input: Optional[str] = typer.Option(None, help="what the equivariant U-Nets' last conv reads (etn "
+                                                  f"train --unet-head-input, default {TrainConfig.unet_head_input}; "
+                                                  "a root holds one setting; with --from: only its points, "
+                                                  "default any)"),
     plot: Optional[Path] = typer.Option(None, help="write the figure (PNG) here"),
     best: bool = typer.Option(False, "--best", help="also print each curve's best step and its score at --at-step "
                                                     "(the paper's group-size table layout)"),
@@ -436,7 +438,8 @@ def bench_converge(
     try:
         if from_records is not None:
             points = converge.load_point_records(from_records, tasks.split(","), _ints(demos, "demos"),
-                                                 agents.split(","), commits.split(",") if commits else None)
+                                                 agents.split(","), commits.split(",") if commits else None,
+                                                 None if unet_head_input is None else [unet_head_input])
             if not points:
                 raise ValueError(f"{from_records} holds no points for these tasks, demos, agents and commits")
             converge.print_table(points)
@@ -447,7 +450,8 @@ def bench_converge(
             points = converge.run(
                 tasks.split(","), _ints(demos, "demos"), agents.split(","), _ints(steps, "steps"),
                 _ints(seeds, "seeds"), test_episodes=test_episodes, root=root, size=size, lr=lr, device=device,
-                workers=workers, place_border=place_border, unet_head_input=unet_head_input,
+                workers=workers, place_border=place_border,
+                unet_head_input=unet_head_input or TrainConfig.unet_head_input,
             )
         if record is not None and from_records is None:
             converge.record_points(record, points)

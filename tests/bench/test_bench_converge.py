@@ -116,3 +116,27 @@ def test_point_records_filter_by_commit_and_keep_one_line_per_seed_and_step(tmp_
     path.write_text('{"task": "sweeping-piles"}\n')
     with pytest.raises(ValueError, match="points.jsonl:1: a convergence point needs"):
         converge.load_point_records(path)
+
+
+def test_point_records_carry_the_unet_head_and_never_mix_two_in_a_curve(tmp_path):
+    def point(agent, seed, head, reward=0.5):
+        return converge.ConvergePoint("block-insertion", 1, agent, seed, 10, reward, reward, 50, 1.0, "aaa", head)
+
+    path = tmp_path / "points.jsonl"
+    added = converge.record_points(path, [point("equivariant", 0, "leaky", 1.0), point("equivariant", 0, "sum", 0.7),
+                                          point("transporter", 0, None)])
+    assert added == 2 + 1  # the same seed and step under two heads are two points
+    lines = [json.loads(line) for line in path.read_text().splitlines()]
+    assert [line.get("unet_head_input") for line in lines] == ["leaky", "sum", None]
+    # a line of an equivariant agent from before the field was measured with the relu head
+    path.write_text(path.read_text() + json.dumps({"task": "block-insertion", "demos": 1, "agent": "equivariant",
+                                                   "seed": 1, "step": 10, "reward": 20.0, "episodes": 50,
+                                                   "train_seconds": 1.0, "commit": "aaa"}) + "\n")
+    assert converge.record_points(path, [point("equivariant", 1, "relu")]) == 0  # already held
+    relu = converge.load_point_records(path, heads=["relu"])
+    assert sorted((p.agent, p.seed, p.unet_head_input) for p in relu) == [("equivariant", 1, "relu"),
+                                                                           ("transporter", 0, None)]
+    leaky = converge.load_point_records(path, agents=["equivariant"], heads=["leaky"])
+    assert [(p.seed, p.reward) for p in leaky] == [(0, 1.0)]
+    with pytest.raises(ValueError, match="heads leaky, relu, sum; choose one"):
+        converge.load_point_records(path, agents=["equivariant"])

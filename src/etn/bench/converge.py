@@ -16,11 +16,13 @@ So that curves outlive their run folders, ``record_points`` appends points to a 
 file (``etn bench converge --record FILE``), one line per point::
 
     {"task", "demos", "agent", "seed", "step", "reward": % mean reward on the test seeds,
-     "solved": % of them solved, "episodes", "train_seconds", "commit"}
+     "solved": % of them solved, "episodes", "train_seconds", "commit", "unet_head_input"}
 
 and ``load_point_records`` reads them back for a table or a figure (``--from FILE``; older
-lines may lack ``solved``). A point measured again (same task, demos, agent, seed, step and
-commit) is not appended twice.
+lines may lack ``solved``). ``unet_head_input`` is written for agents with an equivariant U-Net
+(``TrainConfig.unet_head_input``); an older line of such an agent without it was measured with
+the "relu" head. A point measured again (same task, demos, agent, seed, step, commit and head)
+is not appended twice.
 
 Layout under ``root``::
 
@@ -58,6 +60,17 @@ class ConvergePoint:
     episodes: int
     train_seconds: float  # training wall time from step 0 to this step
     commit: str | None = None  # of the etn source that evaluated it (None: not kept, older runs)
+    unet_head_input: str | None = None  # of the run's equivariant U-Nets (None: the agent has none)
+
+
+def head_of(agent: str, unet_head_input: str | None) -> str | None:
+    """The U-Net head a point of ``agent`` was measured with: None for an agent without an
+    equivariant U-Net, "relu" where a record of one does not say (every record before the field)."""
+    from etn.agents.registry import unused_settings
+
+    if "unet_head_input" in unused_settings(agent):
+        return None
+    return unet_head_input or "relu"
 
 
 def _load_points(run: Path) -> dict:
@@ -136,7 +149,8 @@ def run(
                             atomic_write_text(out / POINTS_FILE, json.dumps(stored, indent=1, sort_keys=True))
                         points.append(ConvergePoint(task, n, agent, seed, step, float(rec["reward"]),
                                                     float(rec["solved"]), int(rec["episodes"]),
-                                                    float(rec["train_seconds"]), rec.get("commit")))
+                                                    float(rec["train_seconds"]), rec.get("commit"),
+                                                    head_of(agent, unet_head_input)))
                     print_table(points)
     return points
 
@@ -154,11 +168,12 @@ def stored_points(root: str | Path) -> list[ConvergePoint]:
         for key, rec in sorted(stored.items(), key=lambda kv: int(kv[0])):
             points.append(ConvergePoint(config.task, config.demos, config.agent, config.seed, int(key),
                                         float(rec["reward"]), float(rec["solved"]), int(rec["episodes"]),
-                                        float(rec["train_seconds"]), rec.get("commit")))
+                                        float(rec["train_seconds"]), rec.get("commit"),
+                                        head_of(config.agent, config.unet_head_input)))
     return points
 
 
-_POINT_KEY = ("task", "demos", "agent", "seed", "step", "commit")
+_POINT_KEY = ("task", "demos", "agent", "seed", "step", "commit", "unet_head_input")
 
 
 def point_record(p: ConvergePoint) -> dict:
@@ -166,28 +181,35 @@ def point_record(p: ConvergePoint) -> dict:
     rec = {"task": p.task, "demos": p.demos, "agent": p.agent, "seed": p.seed, "step": p.step,
            "reward": round(100 * p.reward, 1), "episodes": p.episodes, "train_seconds": round(p.train_seconds, 1),
            "commit": p.commit}
+    if p.unet_head_input is not None:
+        rec["unet_head_input"] = p.unet_head_input
     if not math.isnan(p.solved):
         rec["solved"] = round(100 * p.solved, 1)
     return rec
 
 
 def record_points(path: str | Path, points: list[ConvergePoint]) -> int:
-    """Append to ``path`` the points it does not hold yet (by task, demos, agent, seed, step and
-    commit); returns how many were appended."""
+    """Append to ``path`` the points it does not hold yet (by task, demos, agent, seed, step, commit
+    and head); returns how many were appended."""
     from etn.io import append_json_line
 
     have = set()
     if Path(path).exists():
-        have = {tuple(rec.get(k) for k in _POINT_KEY) for _, rec in _point_lines(path)}
+        have = {_line_key(rec) for _, rec in _point_lines(path)}
     added = 0
     for p in points:
         rec = point_record(p)
-        key = tuple(rec[k] for k in _POINT_KEY)
+        key = _line_key(rec)
         if key not in have:
             append_json_line(path, rec)
             have.add(key)
             added += 1
     return added
+
+
+def _line_key(rec: dict) -> tuple:
+    """A record line's identity (``_POINT_KEY``), its head as ``head_of`` reads it."""
+    return tuple(head_of(rec["agent"], rec.get(k)) if k == "unet_head_input" else rec.get(k) for k in _POINT_KEY)
 
 
 def _point_lines(path: str | Path) -> list[tuple[int, dict]]:
@@ -201,22 +223,34 @@ def _point_lines(path: str | Path) -> list[tuple[int, dict]]:
     return lines
 
 
-def load_point_records(path: str | Path, tasks=None, demos=None, agents=None, commits=None) -> list[ConvergePoint]:
-    """The points of a ``record_points`` file whose task, demos, agent and commit are in the given
-    lists (None: any). Where one (task, demos, agent, seed, step) was recorded at several of the
-    kept commits, the last line counts, so a seed is never counted twice in a mean."""
+def load_point_records(path: str | Path, tasks=None, demos=None, agents=None, commits=None,
+                       heads=None) -> list[ConvergePoint]:
+    """The points of a ``record_points`` file whose task, demos, agent, commit and U-Net head
+    (``head_of``; agents without one pass any ``heads``) are in the given lists (None: any). Where
+    one (task, demos, agent, seed, step) was recorded at several of the kept commits, the last line
+    counts, so a seed is never counted twice in a mean; a curve whose kept points were measured
+    with several heads is refused (ValueError), since its mean would mix two networks."""
     by_key: dict[tuple, ConvergePoint] = {}
     for _, rec in _point_lines(path):
+        head = head_of(rec["agent"], rec.get("unet_head_input"))
         if ((tasks is not None and rec["task"] not in tasks) or (demos is not None and rec["demos"] not in demos)
                 or (agents is not None and rec["agent"] not in agents)
-                or (commits is not None and rec.get("commit") not in commits)):
+                or (commits is not None and rec.get("commit") not in commits)
+                or (heads is not None and head is not None and head not in heads)):
             continue
         p = ConvergePoint(rec["task"], int(rec["demos"]), rec["agent"], int(rec["seed"]), int(rec["step"]),
                           rec["reward"] / 100, rec["solved"] / 100 if "solved" in rec else math.nan,
-                          int(rec["episodes"]), float(rec["train_seconds"]), rec.get("commit"))
-        key = (p.task, p.demos, p.agent, p.seed, p.step)
+                          int(rec["episodes"]), float(rec["train_seconds"]), rec.get("commit"), head)
+        key = (p.task, p.demos, p.agent, p.seed, p.step, head)
         by_key.pop(key, None)
         by_key[key] = p
+    curves: dict[tuple, set] = {}
+    for p in by_key.values():
+        curves.setdefault((p.task, p.demos, p.agent), set()).add(p.unet_head_input)
+    for (task, n, agent), found in curves.items():
+        if len(found) > 1:
+            raise ValueError(f"{path}: the points of {task} / {n} demos / {agent} were measured with the U-Net "
+                             f"heads {', '.join(sorted(found))}; choose one (--unet-head-input or --commits)")
     return list(by_key.values())
 
 
