@@ -427,7 +427,7 @@ def bench_converge(
     record: Optional[Path] = typer.Option(None, help="append the points (with the commit that measured them) as "
                                           "JSON lines to this file, unless it holds them"),
     from_records: Optional[Path] = typer.Option(None, "--from", help="only print (and plot) the points of a --record "
-                                                "file, for --tasks, --demos and --agents"),
+                                                "file, for --tasks, --demos, --agents (and --unet-head-input, if given)"),
     commits: Optional[str] = typer.Option(None, help="with --from: only the points of these comma-separated commits"),
     device: str = typer.Option("auto"),
     workers: int = typer.Option(1, min=1, help="processes for demo generation"),
