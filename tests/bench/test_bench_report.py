@@ -13,7 +13,8 @@ from etn.cli import app
 def _record(**kw):
     base = dict(task="towers-of-hanoi", agent="equivariant", demos=10, steps=1000, batch_size=1, lr=1e-3,
                 size="lite", seed=0, test_reward=100.0, test_episodes=100, best_step=750,
-                validation={"250": 17.1, "500": 48.6, "750": 100, "1000": 100}, commit="abc1234")
+                validation={"250": 17.1, "500": 48.6, "750": 100, "1000": 100}, commit="abc1234",
+                unet_head_input="leaky")
     return {**base, **kw}
 
 
@@ -68,6 +69,17 @@ def test_markdown_puts_the_published_value_beside_ours(tmp_path):
     toh_eq = next(line for line in table if "| towers-of-hanoi | 10 | equivariant |" in line)
     assert "| 95.7 (Huang et al.) | 104% | 17.1 / 48.6 / 100 / 100 |" in toh_eq
     assert "| 83.9 (Huang et al.) | 9% |" in next(line for line in table if "| transporter |" in line)
+
+
+def test_markdown_names_the_settings_that_tell_two_measurements_of_a_cell_apart():
+    records = [_record(), _record(seed=1, unet_head_input=None), _record(unet_head_input="sum", commit="def5678"),
+               _record(place_border="input"), _record(agent="transporter", unet_head_input=None)]
+    rows = {line.split(" | ")[2] for line in report.markdown(records).splitlines()[2:]}
+    # the defaults say nothing; a record of an equivariant agent from before the head setting is relu
+    assert rows == {"equivariant", "equivariant (seed 1, relu head)", "equivariant (sum head)",
+                    "equivariant (border input)", "transporter"}
+    # a setting the agent's networks never see is not named
+    assert report.settings_note(_record(agent="transporter", unet_head_input=None, place_border="input")) == ""
 
 
 def test_cli_report_prints_the_table_and_draws_the_chart(tmp_path):

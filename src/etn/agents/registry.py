@@ -138,6 +138,15 @@ def unused_settings(name: str) -> tuple[str, ...]:
     return tuple(unused)
 
 
+def recorded_unet_head(name: str, recorded: str | None) -> str | None:
+    """The U-Net head (``TrainConfig.unet_head_input``) a result of agent ``name`` was measured
+    with, given what its record says (``recorded``, None where it says nothing): None for an
+    agent without an equivariant U-Net, "relu" for one whose record predates the setting."""
+    if "unet_head_input" in unused_settings(name):
+        return None
+    return recorded or "relu"
+
+
 def build_networks(name: str, size: str = "default", **model_fields: str | None) -> dict[str, nn.Module]:
     """The modules ("pick", "place", maybe "pick_angle") of pick-place agent ``name`` at ``size``;
     ``model_fields``: the equivariant parts' ``ModelConfig`` fields a run sets

@@ -21,8 +21,8 @@ file (``etn bench converge --record FILE``), one line per point::
 and ``load_point_records`` reads them back for a table or a figure (``--from FILE``; older
 lines may lack ``solved``). ``unet_head_input`` is written for agents with an equivariant U-Net
 (``TrainConfig.unet_head_input``); an older line of such an agent without it was measured with
-the "relu" head. A point measured again (same task, demos, agent, seed, step, commit and head)
-is not appended twice.
+the "relu" head (``etn.agents.registry.recorded_unet_head``). A point measured again (same
+task, demos, agent, seed, step, commit and head) is not appended twice.
 
 Layout under ``root``::
 
@@ -63,16 +63,6 @@ class ConvergePoint:
     unet_head_input: str | None = None  # of the run's equivariant U-Nets (None: the agent has none)
 
 
-def head_of(agent: str, unet_head_input: str | None) -> str | None:
-    """The U-Net head a point of ``agent`` was measured with: None for an agent without an
-    equivariant U-Net, "relu" where a record of one does not say (every record before the field)."""
-    from etn.agents.registry import unused_settings
-
-    if "unet_head_input" in unused_settings(agent):
-        return None
-    return unet_head_input or "relu"
-
-
 def _load_points(run: Path) -> dict:
     try:
         return json.loads((run / POINTS_FILE).read_text())
@@ -103,6 +93,7 @@ def run(
 ) -> list[ConvergePoint]:
     """Train and evaluate the grid; returns every point (cached ones included). ``place_border``,
     ``unet_head_input``: those ``TrainConfig`` fields of every run."""
+    from etn.agents.registry import recorded_unet_head
     from etn.bench.learn import ensure_demos
     from etn.evaluate import evaluate_agent
     from etn.policy import load_agent
@@ -150,13 +141,15 @@ def run(
                         points.append(ConvergePoint(task, n, agent, seed, step, float(rec["reward"]),
                                                     float(rec["solved"]), int(rec["episodes"]),
                                                     float(rec["train_seconds"]), rec.get("commit"),
-                                                    head_of(agent, unet_head_input)))
+                                                    recorded_unet_head(agent, unet_head_input)))
                     print_table(points)
     return points
 
 
 def stored_points(root: str | Path) -> list[ConvergePoint]:
     """Every point already measured under ``root`` (no training, no evaluation)."""
+    from etn.agents.registry import recorded_unet_head
+
     points = []
     for out in sorted((Path(root) / "runs").glob("*/")):
         stored = _load_points(out)
@@ -169,7 +162,7 @@ def stored_points(root: str | Path) -> list[ConvergePoint]:
             points.append(ConvergePoint(config.task, config.demos, config.agent, config.seed, int(key),
                                         float(rec["reward"]), float(rec["solved"]), int(rec["episodes"]),
                                         float(rec["train_seconds"]), rec.get("commit"),
-                                        head_of(config.agent, config.unet_head_input)))
+                                        recorded_unet_head(config.agent, config.unet_head_input)))
     return points
 
 
@@ -208,8 +201,11 @@ def record_points(path: str | Path, points: list[ConvergePoint]) -> int:
 
 
 def _line_key(rec: dict) -> tuple:
-    """A record line's identity (``_POINT_KEY``), its head as ``head_of`` reads it."""
-    return tuple(head_of(rec["agent"], rec.get(k)) if k == "unet_head_input" else rec.get(k) for k in _POINT_KEY)
+    """A record line's identity (``_POINT_KEY``), its head as ``recorded_unet_head`` reads it."""
+    from etn.agents.registry import recorded_unet_head
+
+    return tuple(recorded_unet_head(rec["agent"], rec.get(k)) if k == "unet_head_input" else rec.get(k)
+                 for k in _POINT_KEY)
 
 
 def _point_lines(path: str | Path) -> list[tuple[int, dict]]:
@@ -226,13 +222,15 @@ def _point_lines(path: str | Path) -> list[tuple[int, dict]]:
 def load_point_records(path: str | Path, tasks=None, demos=None, agents=None, commits=None,
                        heads=None) -> list[ConvergePoint]:
     """The points of a ``record_points`` file whose task, demos, agent, commit and U-Net head
-    (``head_of``; agents without one pass any ``heads``) are in the given lists (None: any). Where
-    one (task, demos, agent, seed, step) was recorded at several of the kept commits, the last line
-    counts, so a seed is never counted twice in a mean; a curve whose kept points were measured
+    (``etn.agents.registry.recorded_unet_head``; agents without one pass any ``heads``) are in
+    the given lists (None: any). Where one (task, demos, agent, seed, step) was recorded at
+    several of the kept commits, the last line counts, so a seed is never counted twice in a mean; a curve whose kept points were measured
     with several heads is refused (ValueError), since its mean would mix two networks."""
+    from etn.agents.registry import recorded_unet_head
+
     by_key: dict[tuple, ConvergePoint] = {}
     for _, rec in _point_lines(path):
-        head = head_of(rec["agent"], rec.get("unet_head_input"))
+        head = recorded_unet_head(rec["agent"], rec.get("unet_head_input"))
         if ((tasks is not None and rec["task"] not in tasks) or (demos is not None and rec["demos"] not in demos)
                 or (agents is not None and rec["agent"] not in agents)
                 or (commits is not None and rec.get("commit") not in commits)

@@ -115,8 +115,31 @@ def _validation(record: dict) -> str:
     return " / ".join(f"{v:g}" for _, v in sorted((int(s), v) for s, v in curve.items()))
 
 
+def settings_note(record: dict) -> str:
+    """What sets a record apart from the defaults of its agent, for a table's agent column:
+    "seed S" for a seed other than 0, "H head" for the U-Net head of an agent with an equivariant
+    U-Net where it is not ``TrainConfig.unet_head_input`` (``recorded_unet_head``: a record from
+    before the setting is "relu"), "border B" for a non-default border of an equivariant place;
+    "" for none."""
+    from etn.agents.registry import recorded_unet_head, unused_settings
+    from etn.config import TrainConfig
+
+    notes = []
+    if record.get("seed") not in (None, 0):
+        notes.append(f"seed {record['seed']}")
+    head = recorded_unet_head(record["agent"], record.get("unet_head_input"))
+    if head is not None and head != TrainConfig.unet_head_input:
+        notes.append(f"{head} head")
+    if (record.get("place_border") not in (None, TrainConfig.place_border)
+            and "place_border" not in unused_settings(record["agent"])):
+        notes.append(f"border {record['place_border']}")
+    return ", ".join(notes)
+
+
 def markdown(records: list[dict]) -> str:
-    """A markdown table: one row per record, ours beside the published value and their ratio."""
+    """A markdown table: one row per record, ours beside the published value and their ratio;
+    the agent column names the settings a record does not share with the defaults
+    (``settings_note``), so two measurements of one cell can be told apart."""
     head = ("| task | demos | agent | ours: test % @ step | published | ours / published | validation % "
             "(each evaluation) | budget | commit |")
     rows = [head, "| " + " | ".join(["---"] * 9) + " |"]
@@ -125,7 +148,9 @@ def markdown(records: list[dict]) -> str:
         published = "" if ref is None else f"{ref:g} ({SOURCES.get(r['agent'], '')})"
         ratio = "" if not ref else f"{r['test_reward'] / ref:.0%}"
         budget = f"{r['steps']} steps x batch {r['batch_size'] or '?'}, {r['test_episodes']} test seeds"
-        rows.append(f"| {r['task']} | {r['demos']} | {r['agent']} | {r['test_reward']:.1f} @{r['best_step']} | "
+        note = settings_note(r)
+        agent = f"{r['agent']} ({note})" if note else r["agent"]
+        rows.append(f"| {r['task']} | {r['demos']} | {agent} | {r['test_reward']:.1f} @{r['best_step']} | "
                     f"{published} | {ratio} | {_validation(r)} | {budget} | {r['commit'] or ''} |")
     return "\n".join(rows)
 
