@@ -224,8 +224,9 @@ def load_point_records(path: str | Path, tasks=None, demos=None, agents=None, co
     """The points of a ``record_points`` file whose task, demos, agent, commit and U-Net head
     (``etn.agents.registry.recorded_unet_head``; agents without one pass any ``heads``) are in
     the given lists (None: any). Where one (task, demos, agent, seed, step) was recorded at
-    several of the kept commits, the last line counts, so a seed is never counted twice in a mean; a curve whose kept points were measured
-    with several heads is refused (ValueError), since its mean would mix two networks."""
+    several of the kept commits, the last line counts, so a seed is never counted twice in a
+    mean; a curve whose kept points were measured with several heads is refused (ValueError),
+    since its mean would mix two networks."""
     from etn.agents.registry import recorded_unet_head
 
     by_key: dict[tuple, ConvergePoint] = {}
