@@ -8,9 +8,13 @@
     RUN/events.out.tfevents.*    TensorBoard
     RUN/.lock                    held by the process writing the run (``etn.io.folder_lock``)
 
-A metrics record is ``{"step": int, "loss": ..., "loss/pick": ..., ...}`` for training
-losses, and ``{"step": int, "eval/mean_reward": float, "eval/solved": float}`` for a
-periodic evaluation on *validation* seeds. This module imports neither torch's models
+A metrics record is ``{"step": int, "loss": ..., "loss/pick": ..., ..., "time": float}`` for
+training losses, and ``{"step": int, "eval/mean_reward": float, "eval/solved": float, "time":
+float}`` for a periodic evaluation on *validation* seeds. ``time`` is the run's training time in
+wall seconds when the record was written: the training loop's, periodic evaluations included,
+from step 0, summed over the processes that trained it (a resumed run counts on from its
+checkpoint's records; work redone after a kill is counted once). Runs written before etn
+recorded it lack ``time``. This module imports neither torch's models
 nor the simulator, so deployment (``etn.policy``) can read a run without them.
 """
 
@@ -23,7 +27,7 @@ CONFIG_NAME = "config.json"
 METRICS_NAME = "metrics.jsonl"
 
 __all__ = ["CONFIG_NAME", "METRICS_NAME", "config_path", "metrics_path", "read_metrics", "append_metrics",
-           "truncate_metrics", "eval_curve", "best_step", "tensorboard_writer"]
+           "truncate_metrics", "eval_curve", "best_step", "train_seconds", "tensorboard_writer"]
 
 
 def config_path(run_dir: str | Path) -> Path:
@@ -88,6 +92,13 @@ def best_step(run_dir: str | Path) -> int | None:
         if best is None or score(reward) > score(best[1]):
             best = (step, reward)
     return None if best is None else best[0]
+
+
+def train_seconds(run_dir: str | Path, step: int | None = None) -> float:
+    """The run's training time (wall seconds, see ``time`` above) up to step ``step``: that of its
+    last record at or before ``step`` (default: its last record); 0.0 where none has ``time``."""
+    times = [float(r["time"]) for r in read_metrics(run_dir) if "time" in r and (step is None or r["step"] <= step)]
+    return times[-1] if times else 0.0
 
 
 def tensorboard_writer(run_dir: str | Path):

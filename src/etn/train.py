@@ -30,7 +30,7 @@ from etn.checkpoint import checkpoint_name, latest_valid_checkpoint, load_checkp
 from etn.config import TrainConfig, resolve_device
 from etn.data.dataset import DemoDataset
 from etn.io import clean_temp_files, folder_lock, warn
-from etn.run import append_metrics, config_path, eval_curve, score, tensorboard_writer, truncate_metrics
+from etn.run import append_metrics, config_path, eval_curve, score, tensorboard_writer, train_seconds, truncate_metrics
 
 
 def check_same_run(config: TrainConfig, out: str | Path) -> None:
@@ -175,28 +175,36 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     return result
 
 
-def _save_and_evaluate(config, out, agent, coder, optimizer, rng, device, step, save_every, bar, writer) -> bool:
+def _save_and_evaluate(config, out, agent, coder, optimizer, rng, device, step, save_every, bar, writer,
+                       clock) -> bool:
     """Rank 0's checkpoint and periodic evaluation after SGD step ``step``; whether it reached ``stop_at``."""
     saved = step % save_every == 0 or step == config.steps
     if saved:
         save_checkpoint(out / checkpoint_name(step), agent, optimizer, step, config.to_dict(), rng)
     if not _evaluates_at(config, step):
         return False
+    reached = _evaluate(config, out, agent, coder, device, step, bar, writer, clock)
+    if reached and not saved:  # the run ends here: its last checkpoint is this step's
+        save_checkpoint(out / checkpoint_name(step), agent, optimizer, step, config.to_dict(), rng)
+    return reached
+
+
+def _evaluate(config, out, agent, coder, device, step, bar, writer, clock) -> bool:
+    """Rank 0's periodic evaluation of the agent as it is after step ``step`` (validation seeds),
+    logged to the metrics; whether it reached ``stop_at``."""
     from etn.evaluate import evaluate_agent
 
     agent.eval()
     result = evaluate_agent(agent, coder, config.task, config.eval_episodes, device, progress=False,
                             seed_start=config.eval_seed_start, workers=config.eval_workers, config=config)
     agent.train()
-    record = {"step": step, "eval/mean_reward": result["mean_reward"], "eval/solved": result["solved"]}
+    record = {"step": step, "eval/mean_reward": result["mean_reward"], "eval/solved": result["solved"],
+              "time": round(clock(), 3)}
     append_metrics(out, record)
     if writer:
         writer.add_scalar("eval/mean_reward", result["mean_reward"], step)
     bar.write(f"step {step}: eval mean reward {result['mean_reward']:.3f} solved {result['solved']:.2f}")
-    reached = config.stop_at is not None and score(result["mean_reward"]) >= score(config.stop_at)
-    if reached and not saved:  # the run ends here: its last checkpoint is this step's
-        save_checkpoint(out / checkpoint_name(step), agent, optimizer, step, config.to_dict(), rng)
-    return reached
+    return config.stop_at is not None and score(result["mean_reward"]) >= score(config.stop_at)
 
 
 def _evaluates_at(config: TrainConfig, step: int) -> bool:
@@ -241,6 +249,14 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress, r
     last_loss = float("nan")
     images = agent.inputs != "state"  # the GT-state agents never look at the (costly to warp) images
     t0 = time.perf_counter()
+    offset = train_seconds(out, start) if ranks.main and start else 0.0
+
+    def clock() -> float:  # the run's training time: the earlier processes' (from the metrics), then this one's
+        return offset + time.perf_counter() - t0
+
+    if ranks.main and start and _evaluates_at(config, start) and start not in dict(eval_curve(out)):
+        # killed during the evaluation that follows this checkpoint: the curve must not lack that step
+        _evaluate(config, out, agent, coder, device, start, bar, writer, clock)
     # a resumed run that had already stopped (rank 0 reads the metrics)
     stopped = distributed.broadcast(_reached_stop(out, config) if start and ranks.main else None, ranks)
     first = config.steps + 1 if stopped else start + 1
@@ -257,18 +273,17 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress, r
         bar.update(1)
         bar.set_postfix(loss=f"{last_loss:.3f}")
         if step % 10 == 0 or step == config.steps or step == start + 1:
-            record = {"step": step, **distributed.mean(metrics, ranks)}  # the whole batch's losses
-            last_loss = record["loss"]
+            losses = distributed.mean(metrics, ranks)  # the whole batch's losses
+            last_loss = losses["loss"]
             if ranks.main:
-                append_metrics(out, record)
+                append_metrics(out, {"step": step, **losses, "time": round(clock(), 3)})
             if writer:
-                for k, v in record.items():
-                    if k != "step":
-                        writer.add_scalar(k, v, step)
+                for k, v in losses.items():
+                    writer.add_scalar(k, v, step)
         reached = False
         if ranks.main:
             reached = _save_and_evaluate(config, out, agent, coder, optimizer, rng, device, step, save_every,
-                                         bar, writer)
+                                         bar, writer, clock)
         if config.stop_at is not None and _evaluates_at(config, step) and distributed.broadcast(reached, ranks):
             bar.write(f"step {step}: validation reached stop_at {config.stop_at:g}; training stops here")
             stopped = step
@@ -284,6 +299,7 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress, r
         "stopped_at": stopped,
         "loss": last_loss,
         "seconds": elapsed,
+        "train_seconds": clock(),  # from step 0, all the processes that trained the run together
         "steps_per_s": done_steps / elapsed if elapsed > 0 and done_steps else 0.0,
         "samples_per_s": done_steps * config.batch_size / elapsed if elapsed > 0 and done_steps else 0.0,
         "processes": ranks.world,

@@ -122,3 +122,27 @@ def test_stop_at_ends_the_run_at_its_first_perfect_validation_and_a_resume_keeps
     assert max(s for s, _ in list_checkpoints(out)) == stopped and eval_curve(out) == curve
     with pytest.raises(ValueError, match="stop_at"):
         TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), stop_at=1.5)
+
+
+def test_a_resumed_run_counts_its_time_on_and_does_the_evaluation_its_kill_cut_short(bi_demos, tmp_path):
+    from etn.run import eval_curve, train_seconds, truncate_metrics
+
+    out = tmp_path / "run"
+    first = train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), steps=2, eval_every=2,
+                              eval_episodes=1, device="cpu"), progress=False)
+    assert [s for s, _ in eval_curve(out)] == [2]
+    # killed during the evaluation after step 2's checkpoint: the metrics end with the step-2 losses
+    records = _losses(out)
+    (out / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records if "eval/mean_reward" not in r))
+    before = train_seconds(out)
+    assert 0 < before < first["train_seconds"]
+    second = train(TrainConfig(task="block-insertion", data=str(bi_demos), out=str(out), steps=4, eval_every=2,
+                               eval_episodes=1, device="cpu"), progress=False)
+    assert second["resumed_from"] == 2
+    assert [s for s, _ in eval_curve(out)] == [2, 4]  # step 2's evaluation was done on resuming
+    times = [r["time"] for r in _losses(out)]
+    assert times == sorted(times) and times[0] > 0  # counted on from the first process's, not from 0
+    assert second["train_seconds"] == pytest.approx(train_seconds(out), abs=0.5) and train_seconds(out) > before
+    assert second["train_seconds"] > second["seconds"]  # it includes the first process's time
+    truncate_metrics(out, 2)
+    assert train_seconds(out, 2) == train_seconds(out) < second["train_seconds"]

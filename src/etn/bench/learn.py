@@ -6,7 +6,8 @@ training it is evaluated every ``eval_every`` steps on validation seeds; the
 best checkpoint (the paper reports the best score during training) is then
 evaluated on ``test_episodes`` unseen test seeds (1, 3, 5, ...), which were not
 used to choose it. Reported: that test score, the step of the checkpoint, and
-the wall time of training.
+the wall time of training (from step 0, summed over the processes that trained the
+run, ``etn.run.train_seconds``).
 
 This is a benchmark, not a test: on the CPU a cell takes minutes to hours.
 """
@@ -14,7 +15,6 @@ This is a benchmark, not a test: on the CPU a cell takes minutes to hours.
 from __future__ import annotations
 
 import json
-import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -173,9 +173,7 @@ def run_cell(config: TrainConfig, test_episodes: int, progress: bool = True) -> 
     from etn.train import train
 
     out = Path(config.out)
-    t0 = time.perf_counter()
-    train(config, progress=progress)
-    seconds = time.perf_counter() - t0
+    seconds = train(config, progress=progress)["train_seconds"]  # from step 0, however often it was resumed
     step = best_step(out)
     val = dict(eval_curve(out))[step]
     net, coder, saved, step = load_agent(out, str(step), config.device)
