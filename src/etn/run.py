@@ -14,7 +14,7 @@ float}`` for a periodic evaluation on *validation* seeds. ``time`` is the run's 
 wall seconds when the record was written: the training loop's, periodic evaluations included,
 from step 0, summed over the processes that trained it (a resumed run counts on from its
 checkpoint's records; work redone after a kill is counted once). Runs written before etn
-recorded it lack ``time``. This module imports neither torch's models
+recorded it lack ``time``; resumed, they count from the resume. This module imports neither torch's models
 nor the simulator, so deployment (``etn.policy``) can read a run without them.
 """
 

@@ -126,9 +126,7 @@ def run(
                                     steps=step, batch_size=batch_size, lr=lr, seed=seed, device=device,
                                     save_every=step, place_border=place_border, unet_head_input=unet_head_input,
                                 )
-                                summary = train(config, progress=progress)
-                                # training time from step 0: this call's loop plus the earlier points'
-                                elapsed = _previous_seconds(stored, step) + summary["seconds"]
+                                elapsed = train(config, progress=progress)["train_seconds"]  # from step 0
                             net, coder, _, ckpt_step = load_agent(out, str(step), device)
                             if ckpt_step != step:
                                 raise RuntimeError(f"{out}: checkpoint for step {step} says {ckpt_step}")
@@ -251,11 +249,6 @@ def load_point_records(path: str | Path, tasks=None, demos=None, agents=None, co
             raise ValueError(f"{path}: the points of {task} / {n} demos / {agent} were measured with the U-Net "
                              f"heads {', '.join(sorted(found))}; choose one (--unet-head-input or --commits)")
     return list(by_key.values())
-
-
-def _previous_seconds(stored: dict, step: int) -> float:
-    earlier = [int(k) for k in stored if int(k) < step]
-    return float(stored[str(max(earlier))]["train_seconds"]) if earlier else 0.0
 
 
 def summarize(points: list[ConvergePoint]) -> dict:
