@@ -515,7 +515,7 @@ def _runner(task, split, factory, workers, ray_address):
 
 def generate(task: str, split: str, episodes: int, out: os.PathLike | str, workers: int = 1,
              progress: bool = True, env_factory: str | Callable = DEFAULT_ENV_FACTORY,
-             ray: str | None = None) -> dict:
+             ray: str | None = None, wait: bool = False) -> dict:
     """Fill ``out`` with ``episodes`` successful oracle episodes of ``task`` on ``split`` seeds.
 
     Resumable: episodes already in ``out`` count, and seeds already tried (stored
@@ -533,6 +533,8 @@ def generate(task: str, split: str, episodes: int, out: os.PathLike | str, worke
             from ``(task, split)``; the default builds ``etn.env.EtnEnv(task, split=split)``.
         ray: ``None`` (local processes), or ``"local"`` / a cluster address: the episodes
             run in ``workers`` Ray actors (module docstring, "On Ray").
+        wait: when another process is filling ``out``, wait for it (then top up what is
+            still missing) instead of raising ``etn.io.FolderLocked``.
 
     Returns:
         A flat summary dict (no task/split keys; the caller has them), e.g.
@@ -553,7 +555,7 @@ def generate(task: str, split: str, episodes: int, out: os.PathLike | str, worke
         raise DatasetError(out, "not a folder")
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    with folder_lock(out, "`etn demos`"):
+    with folder_lock(out, "`etn demos`", wait=wait):
         folder = _resume(out, task, split)
         summary = {"out": str(out), "episodes": folder.n_stored, "new": 0, "attempted": 0, "failed": 0,
                    "first_seed": -1, "last_seed": -1, "next_seed": folder.ledger["next_seed"], "seconds": 0.0,

@@ -114,12 +114,15 @@ LOCK_NAME = ".lock"
 
 
 @contextmanager
-def folder_lock(folder: str | Path, what: str):
+def folder_lock(folder: str | Path, what: str, wait: bool = False):
     """Hold an exclusive lock on ``folder`` (file ``folder/.lock``, holding the holder's pid).
 
-    A second writer gets :class:`FolderLocked` naming ``what`` and the holder's pid. The lock
-    is an ``flock``, which the kernel drops when its process dies, so a stale lock file left
-    by a killed process is simply taken over. On systems without ``fcntl`` there is no lock.
+    A second writer gets :class:`FolderLocked` naming ``what`` and the holder's pid, or, with
+    ``wait=True``, says on stderr whom it waits for (one ``warning:`` line) and blocks until
+    the holder is done: for a caller that needs the folder filled rather than to fill it
+    itself (two ``etn bench learn`` cells on one task's demonstrations). The lock is an
+    ``flock``, which the kernel drops when its process dies, so a stale lock file left by a
+    killed process is simply taken over. On systems without ``fcntl`` there is no lock.
     """
     try:
         import fcntl
@@ -133,7 +136,10 @@ def folder_lock(folder: str | Path, what: str):
         except BlockingIOError:
             f.seek(0)
             holder = f.read().strip() or "unknown"
-            raise FolderLocked(f"{folder}: another {what} (pid {holder}) is writing to this folder") from None
+            if not wait:
+                raise FolderLocked(f"{folder}: another {what} (pid {holder}) is writing to this folder") from None
+            warn(f"{folder}: waiting for another {what} (pid {holder}) to finish writing to this folder")
+            fcntl.flock(f, fcntl.LOCK_EX)
         f.seek(0)
         f.truncate()
         f.write(str(os.getpid()))

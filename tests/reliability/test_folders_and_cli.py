@@ -49,6 +49,31 @@ def test_two_real_processes_cannot_both_write(demos_dir, tmp_path):
         holder.wait()
 
 
+def test_a_benchmark_waits_for_another_filling_its_demonstrations_instead_of_failing(demos_dir, tmp_path, capsys):
+    import shutil
+    import time
+
+    from etn.bench.learn import ensure_demos
+
+    root = tmp_path / "data"
+    shutil.copytree(demos_dir, root / "block-insertion-train")
+    out = root / "block-insertion-train"
+    holder = subprocess.Popen(  # a second `etn bench learn` cell, filling the task's demonstrations
+        [sys.executable, "-c", "import sys, time; from etn.io import folder_lock\n"
+         f"with folder_lock({str(out)!r}, '`etn demos`'):\n print('held', flush=True); time.sleep(2)"],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        start = time.monotonic()
+        assert ensure_demos("block-insertion", 1, root, progress=False) == out
+        assert time.monotonic() - start > 1.0  # it waited for the holder's 2 s rather than raced it
+    finally:
+        holder.kill()
+        holder.wait()
+    assert f"waiting for another `etn demos` (pid {holder.pid})" in capsys.readouterr().err
+    assert len(list(out.glob("*.npz"))) == len(list(demos_dir.glob("*.npz")))
+
+
 @pytest.mark.parametrize("bad, fix", [
     ({"agent": "no-such-agent"}, "unknown agent"),
     ({"task": "no-such-task"}, "unknown task"),

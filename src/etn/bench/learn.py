@@ -60,11 +60,12 @@ def ensure_demos(task: str, n: int, root: Path, workers: int = 1, progress: bool
     """A folder with at least ``n`` training demonstrations of ``task`` (generated if needed).
 
     ``root`` is the folder of the demonstration folders (``demo_folder``'s ``root / "data"``).
+    Another process filling the same folder (a second benchmark on the task) is waited for.
     """
     from etn.demos import generate
 
     out = root / f"{task}-train"
-    generate(task, "train", n, out, workers=workers, progress=progress)
+    generate(task, "train", n, out, workers=workers, progress=progress, wait=True)
     return out
 
 
