@@ -71,6 +71,38 @@ def test_goal_split_place_follows_the_goal_and_the_pick():
         place(scene, uv)
 
 
+def test_goal_split_place_starts_with_the_plain_places_logit_spread_and_learns():
+    """The gate starts open (phi_goal's bias 1): at a zero bias the logits were a product of
+    three small outputs, ~1e-4 of the plain place's spread, and the place loss did not fall."""
+    from etn.models.transporter import TransporterPlace
+
+    torch.manual_seed(0)
+    scene, goal = torch.rand(1, 4, 32, 48), torch.rand(1, 4, 32, 48)
+    obs, uv = torch.cat([scene, goal], 1), torch.tensor([[12, 20]])
+    spreads = []
+    for seed in range(3):
+        torch.manual_seed(seed)
+        split = TransporterGoalSplitPlace((4, 8), crop_size=16)
+        torch.manual_seed(seed)
+        plain = TransporterPlace((4, 8), crop_size=16, in_channels=4)
+        with torch.no_grad():
+            spreads.append(split(obs, uv).std() / plain(scene, uv).std())
+    assert min(spreads) > 0.1, spreads
+
+    torch.manual_seed(0)
+    split = TransporterGoalSplitPlace((4, 8), crop_size=16)
+    target = torch.tensor([5 * 32 * 48 + 20 * 48 + 30])  # rotation 5, pixel (20, 30)
+    opt = torch.optim.Adam(split.parameters(), lr=1e-3)
+    losses = []
+    for _ in range(30):
+        loss = torch.nn.functional.cross_entropy(split(obs, uv).flatten(1), target)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[0] > 10.5 and losses[-1] < losses[0] - 3, losses  # from ln(36 * 32 * 48) = 10.9
+
+
 def test_goal_agents_build_and_take_both_images():
     obs, uv = torch.randn(1, 8, 64, 32), torch.tensor([[10, 20]])
     for name in ("equivariant-goal-stack", "transporter-goal-stack", "transporter-goal-split"):

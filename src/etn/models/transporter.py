@@ -267,6 +267,14 @@ class TransporterGoalSplitPlace(nn.Module):
     f_query[a_pick] being the S x S crop of f_query centred on the pick (S = crop_size + 1),
     rotated n times about its centre (cut with a margin, as ``TransporterPlace`` does with
     the image crop) - the features are rotated, not the image. ``scale`` as in ``TransporterPlace``.
+
+    The gate starts open: phi_goal's head bias is initialised to ``goal_bias`` = 1, so at
+    initialisation g = 1 + (a small goal-dependent term) and the net starts as the plain
+    Transporter place, its logits as spread as ``TransporterPlace``'s (std ~0.02 on a
+    goal-four-blocks scene, lite). With the zero bias of the other heads the logits are a
+    product of three small outputs (std ~1e-6: a flat saddle), and in 1000 steps the place
+    loss mostly stayed at ln(36 H W) (goal-four-blocks, goal-cable-align). The equations are
+    unchanged; only where training starts.
     """
 
     def __init__(
@@ -276,6 +284,7 @@ class TransporterGoalSplitPlace(nn.Module):
         crop_size: int = 64,
         feature_dim: int = 3,
         scene_channels: int = 4,
+        goal_bias: float = 1.0,
         head_gain: float = 0.5,
     ):
         super().__init__()
@@ -285,6 +294,7 @@ class TransporterGoalSplitPlace(nn.Module):
         self.key = HourglassResNet(scene_channels, feature_dim, widths, head_gain=head_gain)  # phi_key
         self.query = HourglassResNet(scene_channels, feature_dim, widths, head_gain=head_gain)  # phi_query
         self.goal = HourglassResNet(scene_channels, feature_dim, widths, head_gain=head_gain)  # phi_goal
+        nn.init.constant_(self.goal.head.bias, goal_bias)  # the gate starts open (class docstring)
 
     def forward(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
         c = self.scene_channels
