@@ -11,7 +11,7 @@ from typing import Optional
 
 import typer
 
-from etn.config import DEFAULT_LR, TrainConfig
+from etn.config import TrainConfig
 
 app = typer.Typer(
     help="Equivariant Transporter Networks: learn pick-and-place from a few demonstrations.",
@@ -130,7 +130,8 @@ def train(
     demos: int = typer.Option(1, min=1, help="use the first N episodes of --data"),
     steps: int = typer.Option(1000, min=1, help="SGD steps in total"),
     batch_size: int = typer.Option(1, min=1, help="samples per SGD step (the paper uses 1)"),
-    lr: float = typer.Option(DEFAULT_LR, help="Adam learning rate (paper: 1e-4; see docs/CONVERGENCE.md)"),
+    lr: Optional[float] = typer.Option(None, help="Adam learning rate (default: the agent's, `etn agents`; paper: "
+                                                  "1e-4; see docs/CONVERGENCE.md)"),
     lr_schedule: str = typer.Option("constant", help="constant, or cosine (decays over --steps)"),
     size: str = typer.Option("lite", help="network size: lite (CPU) or default (paper)"),
     eval_every: int = typer.Option(0, min=0,
@@ -256,7 +257,7 @@ def agents() -> None:
     from etn.agents.registry import AGENTS
 
     for name, spec in AGENTS.items():
-        typer.echo(f"{name:24s} {spec.description}")
+        typer.echo(f"{name:24s} lr {spec.lr:<7g} {spec.description}")
     _emit(command="agents", n_agents=len(AGENTS))
 
 
@@ -320,7 +321,7 @@ def bench_learn(
     eval_episodes: int = typer.Option(20, min=1, help="validation episodes per periodic evaluation"),
     test_episodes: int = typer.Option(100, min=1, help="test episodes for the best checkpoint"),
     batch_size: int = typer.Option(1, min=1),
-    lr: float = typer.Option(DEFAULT_LR, help="Adam learning rate"),
+    lr: Optional[float] = typer.Option(None, help="Adam learning rate (default: each agent's, `etn agents`)"),
     lr_schedule: str = typer.Option("constant", help="constant, or cosine (decays over --steps)"),
     size: str = typer.Option("lite", help="network size"),
     root: Path = typer.Option(Path("bench-learn"), help="folder for demos and runs"),
@@ -411,7 +412,7 @@ def bench_converge(
     seeds: str = typer.Option("0,1,2", help="comma-separated training seeds"),
     test_episodes: int = typer.Option(100, min=1, help="unseen test episodes per checkpoint"),
     size: str = typer.Option("lite", help="network size"),
-    lr: float = typer.Option(DEFAULT_LR, help="Adam learning rate"),
+    lr: Optional[float] = typer.Option(None, help="Adam learning rate (default: each agent's, `etn agents`)"),
     root: Path = typer.Option(Path("bench-converge"), help="folder for demos and runs"),
     place_border: str = typer.Option(TrainConfig.place_border, help="the equivariant place's border (etn train "
                                      "--place-border; a root holds one setting: a resume with the other is refused)"),

@@ -9,9 +9,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 
-#: Adam's learning rate for every agent. The paper (and Ravens) use 1e-4; on block-insertion
-#: with 1 demo (lite, docs/CONVERGENCE.md) 1e-3 reached 100% of the test seeds after 10 SGD
-#: steps where 1e-4 had 0% (3e-4: 70%), and the Transporter baseline trains at the same rate.
+#: Adam's learning rate for every agent but those whose ``AgentSpec.lr`` says otherwise
+#: (transporter-goal-split). The paper (and Ravens) use 1e-4; on block-insertion with 1 demo
+#: (lite, docs/CONVERGENCE.md) 1e-3 reached 100% of the test seeds after 10 SGD steps where
+#: 1e-4 had 0% (3e-4: 70%), and the Transporter baseline trains at the same rate.
 DEFAULT_LR = 1e-3
 
 #: learning-rate schedules over a run's ``steps``: "constant", or "cosine" (from ``lr`` at
@@ -37,7 +38,9 @@ class TrainConfig:
     demos: int = 1
     steps: int = 1000
     batch_size: int = 1
-    lr: float = DEFAULT_LR
+    #: Adam's learning rate; None: the agent's (``etn.agents.registry.AgentSpec.lr``), filled in
+    #: when the config is made, so a saved run always states the rate it trained at
+    lr: float | None = None
     lr_schedule: str = "constant"
     augment: bool = True
     seed: int = 0
@@ -85,6 +88,12 @@ class TrainConfig:
     MODEL_FIELDS = ("padding", "place_border", "unet_head_input")
 
     def __post_init__(self) -> None:
+        if self.lr is None:
+            from etn.agents.registry import spec
+
+            self.lr = spec(self.agent).lr  # a ValueError naming the valid agents
+        if not float(self.lr) > 0:
+            raise ValueError(f"lr must be a positive learning rate, got {self.lr}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
         if int(self.eval_workers) < 1:

@@ -54,6 +54,16 @@ def test_a_place_border_other_than_the_default_is_its_own_cell_and_record(tmp_pa
     assert len(report.load_records(path)) == 2  # neither replaces the other
 
 
+def test_each_agent_trains_at_its_own_rate_unless_the_command_sets_one_and_other_rates_get_their_own_folders(tmp_path):
+    eq, split = learn.grid(["goal-four-blocks"], [1], ["equivariant-goal-stack", "transporter-goal-split"], 10, 5, 1,
+                           root=tmp_path)
+    assert (eq.lr, split.lr) == (1e-3, 3e-4)
+    assert split.out.endswith("-s0-lr0.0003") and eq.out.endswith("-s0")  # the folders of runs made with --lr
+    same = learn.grid(["goal-four-blocks"], [1], ["equivariant-goal-stack", "transporter-goal-split"], 10, 5, 1,
+                      root=tmp_path, lr=3e-4)
+    assert [c.lr for c in same] == [3e-4, 3e-4] and same[1].out == split.out and same[0].out == eq.out + "-lr0.0003"
+
+
 def test_the_unet_head_is_in_the_records_of_equivariant_cells_and_an_older_run_is_not_taken_for_a_cell(tmp_path):
     from etn.config import TrainConfig
     from etn.run import config_path

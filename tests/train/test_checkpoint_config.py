@@ -129,6 +129,21 @@ def test_unet_head_input_is_saved_with_the_run_and_older_runs_keep_the_relu_head
         TrainConfig(task="block-insertion", data="d", out="o", unet_head_input="tanh")
 
 
+def test_a_run_without_a_rate_trains_at_its_agents_and_saves_it():
+    from etn.agents.registry import AGENTS
+    from etn.config import DEFAULT_LR
+
+    split = TrainConfig(task="goal-four-blocks", data="d", out="o", agent="transporter-goal-split")
+    assert split.lr == AGENTS["transporter-goal-split"].lr == 3e-4
+    assert TrainConfig.from_dict(split.to_dict()).lr == 3e-4  # the saved run states its rate
+    assert TrainConfig(task="block-insertion", data="d", out="o").lr == DEFAULT_LR == AGENTS["equivariant"].lr
+    assert TrainConfig(task="goal-four-blocks", data="d", out="o", agent="transporter-goal-split", lr=1e-4).lr == 1e-4
+    with pytest.raises(ValueError, match="unknown agent 'transporter-goal'"):
+        TrainConfig(task="goal-four-blocks", data="d", out="o", agent="transporter-goal")
+    with pytest.raises(ValueError, match="lr must be a positive learning rate, got 0"):
+        TrainConfig(task="block-insertion", data="d", out="o", lr=0)
+
+
 def test_cosine_schedule_decays_from_lr_to_its_floor_and_fixes_the_run_length():
     from etn.config import COSINE_FLOOR
 

@@ -26,6 +26,7 @@ import torch.nn as nn
 
 from etn.agents.actions import ACTION_DIM, POSE_DIM, ActionCoder
 from etn.agents.agent import Agent, BaseAgent
+from etn.config import DEFAULT_LR
 from etn.models.registry import build_models, model_config
 
 #: How each kind of agent is built (see the module docstring).
@@ -40,7 +41,8 @@ class AgentSpec:
     "transporter"; gripper: parallel-jaw (pick angle) or suction; group_order: C_n of the
     equivariant parts' hidden layers (paper: 6); goal: None, or how a goal image o_g conditions
     the networks ("stack": o_t || o_g as every network's input; "split": Transporter-Goal-Split),
-    see ``etn.models.registry.GOALS``. The other kinds ignore those fields.
+    see ``etn.models.registry.GOALS``. The other kinds ignore those fields. lr: Adam's learning
+    rate when a run does not set one (``TrainConfig.lr`` None; ``etn train`` without ``--lr``).
     """
 
     name: str
@@ -51,6 +53,7 @@ class AgentSpec:
     description: str = ""
     goal: str | None = None
     kind: str = "pick-place"
+    lr: float = DEFAULT_LR
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -85,7 +88,9 @@ AGENTS: dict[str, AgentSpec] = {
                   description="goal-conditioned: Equivariant Transporter on o_t || o_g"),
         AgentSpec("transporter-goal-stack", "transporter", "transporter", goal="stack",
                   description="goal-conditioned baseline: Transporter on o_t || o_g"),
-        AgentSpec("transporter-goal-split", "transporter", "transporter", goal="split",
+        # Its place logits multiply three networks' features: fitting one goal-four-blocks sample
+        # (lite, 40 Adam steps), 1e-3 spiked to a loss of 19 where 3e-4 fell from 14.4 to 0.0.
+        AgentSpec("transporter-goal-split", "transporter", "transporter", goal="split", lr=3e-4,
                   description="goal-conditioned baseline: goal features gate the Transporter's place"),
         AgentSpec(
             "transporter-gripper",

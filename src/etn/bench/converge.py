@@ -38,7 +38,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from etn.config import DEFAULT_LR, TrainConfig
+from etn.config import TrainConfig
 from etn.bench.report import source_commit
 from etn.io import atomic_write_text
 from etn.run import score
@@ -83,7 +83,7 @@ def run(
     test_episodes: int = 100,
     root: str | Path = "bench-converge",
     size: str = "lite",
-    lr: float = DEFAULT_LR,
+    lr: float | None = None,
     batch_size: int = 1,
     device: str = "auto",
     workers: int = 1,
@@ -92,7 +92,8 @@ def run(
     unet_head_input: str = TrainConfig.unet_head_input,
 ) -> list[ConvergePoint]:
     """Train and evaluate the grid; returns every point (cached ones included). ``place_border``,
-    ``unet_head_input``: those ``TrainConfig`` fields of every run."""
+    ``unet_head_input``: those ``TrainConfig`` fields of every run; ``lr``: Adam's rate of every
+    run (None: each agent's own, ``AgentSpec.lr``)."""
     from etn.agents.registry import recorded_unet_head
     from etn.bench.learn import ensure_demos
     from etn.evaluate import evaluate_agent

@@ -81,7 +81,7 @@ def grid(
     size: str = "lite",
     seed: int = 0,
     device: str = "auto",
-    lr: float = DEFAULT_LR,
+    lr: float | None = None,
     lr_schedule: str = "constant",
     eval_workers: int = 1,
     stop_at: float | None = 1.0,
@@ -95,7 +95,8 @@ def grid(
     ``ValueError`` naming the valid ones, before anything runs. ``stop_at`` (``TrainConfig``):
     by default a cell stops at its first perfect validation score, which its best checkpoint
     would be anyway (ties go to the earliest); None trains every cell for all ``steps``.
-    ``place_border``, ``unet_head_input``: those ``TrainConfig`` fields of every cell.
+    ``place_border``, ``unet_head_input``: those ``TrainConfig`` fields of every cell. ``lr``:
+    Adam's rate for every cell; None: each agent's own (``AgentSpec.lr``).
     """
     from etn.agents.registry import spec
     from etn.tasks.registry import task_class
@@ -105,20 +106,28 @@ def grid(
     for agent in agents:
         spec(agent)
     root = Path(root)
-    # runs with other settings than the defaults get their own folders
-    settings = ("" if lr == DEFAULT_LR else f"-lr{lr:g}") + ("" if lr_schedule == "constant" else f"-{lr_schedule}")
+    rates = {agent: spec(agent).lr if lr is None else lr for agent in agents}
+    # runs with other settings than the defaults get their own folders (a rate other than
+    # DEFAULT_LR does, whether the command or the agent sets it)
+    settings = "" if lr_schedule == "constant" else f"-{lr_schedule}"
     settings += "" if place_border == TrainConfig.place_border else f"-border-{place_border}"
     settings += "" if unet_head_input == TrainConfig.unet_head_input else f"-head-{unet_head_input}"
     return [
         TrainConfig(
             task=task, data=str(demo_folder(root, task)), agent=agent, size=size, demos=n, steps=steps,
-            out=str(root / "runs" / f"{task}-{agent}-{n}demos-{steps}steps-s{seed}{settings}"),
-            batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, seed=seed, device=device,
+            out=str(root / "runs" / f"{task}-{agent}-{n}demos-{steps}steps-s{seed}{lr_suffix(rates[agent])}"
+                                    f"{settings}"),
+            batch_size=batch_size, lr=rates[agent], lr_schedule=lr_schedule, seed=seed, device=device,
             eval_every=eval_every, eval_episodes=eval_episodes, eval_workers=eval_workers, stop_at=stop_at,
             place_border=place_border, unet_head_input=unet_head_input,
         )
         for task in tasks for n in demos for agent in agents
     ]
+
+
+def lr_suffix(lr: float) -> str:
+    """The run-folder suffix of Adam rate ``lr``: "" for ``DEFAULT_LR``, else "-lr<lr>" ("-lr0.0003")."""
+    return "" if lr == DEFAULT_LR else f"-lr{lr:g}"
 
 
 def finished_cell(config: TrainConfig, test_episodes: int) -> LearnCell | None:
@@ -200,7 +209,7 @@ def run(
     seed: int = 0,
     device: str = "auto",
     workers: int = 1,
-    lr: float = DEFAULT_LR,
+    lr: float | None = None,
     lr_schedule: str = "constant",
     eval_workers: int = 1,
     record: str | Path | None = None,
