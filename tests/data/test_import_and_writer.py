@@ -228,9 +228,10 @@ def test_validation_on_imported_data_warns_that_it_rolls_out_in_etns_simulator(t
     assert not warn_if_validation_elsewhere(DemoDataset(mine), config(mine, 0))  # no validation: nothing to say
     assert not warn_if_validation_elsewhere(DemoDataset(ours), config(ours, 5))  # etn demos: validation fits
     assert capsys.readouterr().err == ""
-    # `etn train` says it before anything else (here it then stops at the unknown agent, before training)
+    # `etn train` says it before anything else (here it then stops at the unknown agent, before training;
+    # the rate is given, else the config itself would look the agent up and stop first)
     with pytest.raises(ValueError, match="unknown agent"):
-        train(config(mine, 5, agent="no-such-agent"), progress=False)
+        train(config(mine, 5, agent="no-such-agent", lr=1e-3), progress=False)
     assert "warning: " in capsys.readouterr().err and not (tmp_path / "run").exists()
 
 
