@@ -103,10 +103,9 @@ def grid(
 
     for task in tasks:
         task_class(task)
-    for agent in agents:
-        spec(agent)
+    own_rates = {agent: spec(agent).lr for agent in agents}  # a ValueError naming the valid agents
+    rates = own_rates if lr is None else dict.fromkeys(agents, lr)
     root = Path(root)
-    rates = {agent: spec(agent).lr if lr is None else lr for agent in agents}
     # runs with other settings than the defaults get their own folders (a rate other than
     # DEFAULT_LR does, whether the command or the agent sets it)
     settings = "" if lr_schedule == "constant" else f"-{lr_schedule}"
