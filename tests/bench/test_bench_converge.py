@@ -140,3 +140,18 @@ def test_point_records_carry_the_unet_head_and_never_mix_two_in_a_curve(tmp_path
     assert [(p.seed, p.reward) for p in leaky] == [(0, 1.0)]
     with pytest.raises(ValueError, match="heads leaky, relu, sum; choose one"):
         converge.load_point_records(path, agents=["equivariant"])
+
+
+def test_runs_at_another_rate_get_their_own_folder_and_an_older_folder_at_another_rate_is_refused(tmp_path):
+    from etn.config import TrainConfig
+    from etn.run import config_path
+
+    default = converge.run_dir(tmp_path, "block-insertion", "equivariant", 1, 0)
+    assert default.name == "block-insertion-equivariant-1demos-s0"  # the folders of runs at the default rate
+    assert converge.run_dir(tmp_path, "block-insertion", "equivariant", 1, 0, 3e-4).name == default.name + "-lr0.0003"
+    # a folder made before rates were in the names, trained with --lr 3e-4: its points are not this rate's
+    default.mkdir(parents=True)
+    TrainConfig(task="block-insertion", data="d", out=str(default), lr=3e-4).save(config_path(default))
+    with pytest.raises(ValueError, match="trained at lr 0.0003, not 0.001"):
+        converge.run(["block-insertion"], [1], ["equivariant"], [1], [0], test_episodes=1, root=tmp_path,
+                     device="cpu", progress=False)

@@ -27,7 +27,8 @@ task, demos, agent, seed, step, commit and head) is not appended twice.
 Layout under ``root``::
 
     data/TASK-train/                     the demonstrations (generated if missing)
-    runs/TASK-AGENT-Ndemos-sSEED/        one training run per (task, demos, agent, seed)
+    runs/TASK-AGENT-Ndemos-sSEED[-lrR]/  one training run per (task, demos, agent, seed, Adam rate);
+                                         "-lrR" only for a rate other than etn.config.DEFAULT_LR
         bench-converge.json              {step: {"reward", "solved", "episodes", "train_seconds"}}
 """
 
@@ -38,7 +39,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from etn.config import TrainConfig
+from etn.config import DEFAULT_LR, TrainConfig
 from etn.bench.report import source_commit
 from etn.io import atomic_write_text
 from etn.run import score
@@ -70,8 +71,21 @@ def _load_points(run: Path) -> dict:
         return {}
 
 
-def run_dir(root: Path, task: str, agent: str, demos: int, seed: int) -> Path:
-    return root / "runs" / f"{task}-{agent}-{demos}demos-s{seed}"
+def run_dir(root: Path, task: str, agent: str, demos: int, seed: int, lr: float = DEFAULT_LR) -> Path:
+    """The run folder of one (task, agent, demos, seed) trained at Adam rate ``lr`` (module docstring):
+    runs at another rate get their own folder, as in ``etn bench learn`` (``etn.bench.learn.lr_suffix``)."""
+    from etn.bench.learn import lr_suffix
+
+    return root / "runs" / f"{task}-{agent}-{demos}demos-s{seed}{lr_suffix(lr)}"
+
+
+def _check_same_rate(out: Path, lr: float) -> None:
+    """``ValueError`` when ``out`` holds a run trained at another Adam rate than ``lr`` (a folder made
+    before rates went into folder names), rather than its points passing for this rate's."""
+    from etn.run import config_path
+
+    if config_path(out).exists() and (saved := TrainConfig.load(config_path(out)).lr) != lr:
+        raise ValueError(f"{out} holds a run trained at lr {saved:g}, not {lr:g}; use another --root, or --lr {saved:g}")
 
 
 def run(
@@ -94,7 +108,7 @@ def run(
     """Train and evaluate the grid; returns every point (cached ones included). ``place_border``,
     ``unet_head_input``: those ``TrainConfig`` fields of every run; ``lr``: Adam's rate of every
     run (None: each agent's own, ``AgentSpec.lr``)."""
-    from etn.agents.registry import recorded_unet_head
+    from etn.agents.registry import recorded_unet_head, spec
     from etn.bench.learn import ensure_demos
     from etn.evaluate import evaluate_agent
     from etn.policy import load_agent
@@ -104,13 +118,19 @@ def run(
     if not steps or steps[0] < 1:
         raise ValueError(f"steps must be positive SGD step counts, got {steps}")
     root = Path(root)
+    rates = {agent: spec(agent).lr if lr is None else lr for agent in agents}  # a ValueError naming the agents
+    for task in tasks:  # before any demonstration is made
+        for n in demos:
+            for agent in agents:
+                for seed in seeds:
+                    _check_same_rate(run_dir(root, task, agent, n, seed, rates[agent]), rates[agent])
     points: list[ConvergePoint] = []
     for task in tasks:
         data = ensure_demos(task, max(demos), root / "data", workers=workers)
         for n in demos:
             for agent in agents:
                 for seed in seeds:
-                    out = run_dir(root, task, agent, n, seed)
+                    out = run_dir(root, task, agent, n, seed, rates[agent])
                     fields = TrainConfig(task=task, data=str(data), out=str(out), place_border=place_border,
                                          unet_head_input=unet_head_input).model_fields()
                     check_same_networks(out, agent, fields)  # its stored points are reused below
@@ -124,7 +144,7 @@ def run(
                             else:
                                 config = TrainConfig(
                                     task=task, data=str(data), out=str(out), agent=agent, size=size, demos=n,
-                                    steps=step, batch_size=batch_size, lr=lr, seed=seed, device=device,
+                                    steps=step, batch_size=batch_size, lr=rates[agent], seed=seed, device=device,
                                     save_every=step, place_border=place_border, unet_head_input=unet_head_input,
                                 )
                                 elapsed = train(config, progress=progress)["train_seconds"]  # from step 0
