@@ -35,8 +35,8 @@ def test_tiny_grid_checkpoints_each_step_caches_and_plots(tmp_path, monkeypatch,
     records = tmp_path / "points.jsonl"
     assert converge.record_points(records, points) == 2 and converge.record_points(records, points) == 0
     back = converge.load_point_records(records)
-    assert [(p.step, p.reward, p.commit) for p in back] == [(p.step, round(100 * p.reward, 1) / 100, p.commit)
-                                                            for p in points]
+    assert [(p.step, p.reward, p.commit, p.lr) for p in back] == [
+        (p.step, round(100 * p.reward, 1) / 100, p.commit, 1e-3) for p in points]  # the agent's default rate
     summary = converge.summarize(points)
     assert set(summary[("block-insertion", 1, "equivariant")]) == {1, 2}
     png = converge.plot(points, tmp_path / "fig" / "converge.png")
@@ -155,3 +155,17 @@ def test_runs_at_another_rate_get_their_own_folder_and_an_older_folder_at_anothe
     with pytest.raises(ValueError, match="trained at lr 0.0003, not 0.001"):
         converge.run(["block-insertion"], [1], ["equivariant"], [1], [0], test_episodes=1, root=tmp_path,
                      device="cpu", progress=False)
+
+
+def test_a_recorded_curve_trained_at_two_rates_is_refused(tmp_path):
+    records = tmp_path / "points.jsonl"
+    at = [converge.ConvergePoint("block-insertion", 1, "transporter", seed, 10, 0.5, 0.5, 4, 1.0, "abc", None, lr)
+          for seed, lr in ((0, 1e-3), (1, 3e-4))]
+    converge.record_points(records, at)
+    with pytest.raises(ValueError, match="trained at the Adam rates 0.0003, 0.001"):
+        converge.load_point_records(records)
+    # an older line without a rate is not a conflict; it and the new line of the same point count once
+    old = tmp_path / "old.jsonl"
+    converge.record_points(old, [converge.ConvergePoint("block-insertion", 1, "transporter", 0, 10, 0.5, 0.5, 4, 1.0)])
+    converge.record_points(old, [at[0]])
+    assert [p.lr for p in converge.load_point_records(old)] == [1e-3]

@@ -16,13 +16,14 @@ So that curves outlive their run folders, ``record_points`` appends points to a 
 file (``etn bench converge --record FILE``), one line per point::
 
     {"task", "demos", "agent", "seed", "step", "reward": % mean reward on the test seeds,
-     "solved": % of them solved, "episodes", "train_seconds", "commit", "unet_head_input"}
+     "solved": % of them solved, "episodes", "train_seconds", "commit", "unet_head_input", "lr"}
 
 and ``load_point_records`` reads them back for a table or a figure (``--from FILE``; older
 lines may lack ``solved``). ``unet_head_input`` is written for agents with an equivariant U-Net
 (``TrainConfig.unet_head_input``); an older line of such an agent without it was measured with
-the "relu" head (``etn.agents.registry.recorded_unet_head``). A point measured again (same
-task, demos, agent, seed, step, commit and head) is not appended twice.
+the "relu" head (``etn.agents.registry.recorded_unet_head``). ``lr`` is the run's Adam rate (an
+older line without it: not kept). A point measured again (same task, demos, agent, seed, step,
+commit, head and rate) is not appended twice.
 
 Layout under ``root``::
 
@@ -62,6 +63,7 @@ class ConvergePoint:
     train_seconds: float  # training wall time from step 0 to this step
     commit: str | None = None  # of the etn source that evaluated it (None: not kept, older runs)
     unet_head_input: str | None = None  # of the run's equivariant U-Nets (None: the agent has none)
+    lr: float | None = None  # the run's Adam rate (None: not kept, older records)
 
 
 def _load_points(run: Path) -> dict:
@@ -160,7 +162,7 @@ def run(
                         points.append(ConvergePoint(task, n, agent, seed, step, float(rec["reward"]),
                                                     float(rec["solved"]), int(rec["episodes"]),
                                                     float(rec["train_seconds"]), rec.get("commit"),
-                                                    recorded_unet_head(agent, unet_head_input)))
+                                                    recorded_unet_head(agent, unet_head_input), rates[agent]))
                     print_table(points)
     return points
 
@@ -181,11 +183,11 @@ def stored_points(root: str | Path) -> list[ConvergePoint]:
             points.append(ConvergePoint(config.task, config.demos, config.agent, config.seed, int(key),
                                         float(rec["reward"]), float(rec["solved"]), int(rec["episodes"]),
                                         float(rec["train_seconds"]), rec.get("commit"),
-                                        recorded_unet_head(config.agent, config.unet_head_input)))
+                                        recorded_unet_head(config.agent, config.unet_head_input), config.lr))
     return points
 
 
-_POINT_KEY = ("task", "demos", "agent", "seed", "step", "commit", "unet_head_input")
+_POINT_KEY = ("task", "demos", "agent", "seed", "step", "commit", "unet_head_input", "lr")
 
 
 def point_record(p: ConvergePoint) -> dict:
@@ -195,14 +197,16 @@ def point_record(p: ConvergePoint) -> dict:
            "commit": p.commit}
     if p.unet_head_input is not None:
         rec["unet_head_input"] = p.unet_head_input
+    if p.lr is not None:
+        rec["lr"] = p.lr
     if not math.isnan(p.solved):
         rec["solved"] = round(100 * p.solved, 1)
     return rec
 
 
 def record_points(path: str | Path, points: list[ConvergePoint]) -> int:
-    """Append to ``path`` the points it does not hold yet (by task, demos, agent, seed, step, commit
-    and head); returns how many were appended."""
+    """Append to ``path`` the points it does not hold yet (by task, demos, agent, seed, step, commit,
+    head and rate); returns how many were appended."""
     from etn.io import append_json_line
 
     have = set()
@@ -244,8 +248,8 @@ def load_point_records(path: str | Path, tasks=None, demos=None, agents=None, co
     (``etn.agents.registry.recorded_unet_head``; agents without one pass any ``heads``) are in
     the given lists (None: any). Where one (task, demos, agent, seed, step) was recorded at
     several of the kept commits, the last line counts, so a seed is never counted twice in a
-    mean; a curve whose kept points were measured with several heads is refused (ValueError),
-    since its mean would mix two networks."""
+    mean; a curve whose kept points were measured with several heads, or at several recorded Adam
+    rates, is refused (ValueError), since its mean would mix two networks or two trainings."""
     from etn.agents.registry import recorded_unet_head
 
     by_key: dict[tuple, ConvergePoint] = {}
@@ -258,17 +262,25 @@ def load_point_records(path: str | Path, tasks=None, demos=None, agents=None, co
             continue
         p = ConvergePoint(rec["task"], int(rec["demos"]), rec["agent"], int(rec["seed"]), int(rec["step"]),
                           rec["reward"] / 100, rec["solved"] / 100 if "solved" in rec else math.nan,
-                          int(rec["episodes"]), float(rec["train_seconds"]), rec.get("commit"), head)
+                          int(rec["episodes"]), float(rec["train_seconds"]), rec.get("commit"), head,
+                          rec.get("lr"))
         key = (p.task, p.demos, p.agent, p.seed, p.step, head)
         by_key.pop(key, None)
         by_key[key] = p
-    curves: dict[tuple, set] = {}
+    heads: dict[tuple, set] = {}
+    rates: dict[tuple, set] = {}
     for p in by_key.values():
-        curves.setdefault((p.task, p.demos, p.agent), set()).add(p.unet_head_input)
-    for (task, n, agent), found in curves.items():
+        heads.setdefault((p.task, p.demos, p.agent), set()).add(p.unet_head_input)
+        if p.lr is not None:
+            rates.setdefault((p.task, p.demos, p.agent), set()).add(p.lr)
+    for (task, n, agent), found in heads.items():
         if len(found) > 1:
             raise ValueError(f"{path}: the points of {task} / {n} demos / {agent} were measured with the U-Net "
                              f"heads {', '.join(sorted(found))}; choose one (--unet-head-input or --commits)")
+    for (task, n, agent), found in rates.items():
+        if len(found) > 1:
+            raise ValueError(f"{path}: the points of {task} / {n} demos / {agent} were trained at the Adam rates "
+                             f"{', '.join(f'{r:g}' for r in sorted(found))}; choose one (--commits)")
     return list(by_key.values())
 
 
