@@ -1,7 +1,22 @@
-"""Fixtures shared by the whole suite."""
+"""Fixtures shared by the whole suite.
 
-import pytest
-import torch
+Under ``pytest -n N`` (pytest-xdist, the README's test command) each of the N worker
+processes gets one core: torch, and every process a test starts (``etn`` commands,
+torchrun ranks, evaluation workers), runs one OpenMP thread unless ``OMP_NUM_THREADS``
+says otherwise. N workers with a thread per core each would spin-wait for each other.
+"""
+
+import os
+
+if os.environ.get("PYTEST_XDIST_WORKER"):  # set before torch is imported, so children inherit it
+    os.environ["OMP_NUM_THREADS"] = os.environ.get("OMP_NUM_THREADS") or "1"
+    os.environ["MKL_NUM_THREADS"] = os.environ.get("MKL_NUM_THREADS") or os.environ["OMP_NUM_THREADS"]
+
+import pytest  # noqa: E402
+import torch  # noqa: E402
+
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
 
 
 @pytest.fixture(scope="module")
