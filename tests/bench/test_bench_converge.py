@@ -164,6 +164,8 @@ def test_a_recorded_curve_trained_at_two_rates_is_refused(tmp_path):
     converge.record_points(records, at)
     with pytest.raises(ValueError, match="trained at the Adam rates 0.0003, 0.001"):
         converge.load_point_records(records)
+    with pytest.raises(ValueError, match="root: the points of block-insertion / 1 demos / transporter were trained"):
+        converge.check_one_training_per_curve(at, "root")  # as --stored reads two rate folders of one root
     # an older line without a rate is not a conflict; it and the new line of the same point count once
     old = tmp_path / "old.jsonl"
     converge.record_points(old, [converge.ConvergePoint("block-insertion", 1, "transporter", 0, 10, 0.5, 0.5, 4, 1.0)])

@@ -168,7 +168,8 @@ def run(
 
 
 def stored_points(root: str | Path) -> list[ConvergePoint]:
-    """Every point already measured under ``root`` (no training, no evaluation)."""
+    """Every point already measured under ``root`` (no training, no evaluation); ``ValueError`` when
+    one curve's run folders were trained at two rates (``check_one_training_per_curve``)."""
     from etn.agents.registry import recorded_unet_head
 
     points = []
@@ -184,6 +185,7 @@ def stored_points(root: str | Path) -> list[ConvergePoint]:
                                         float(rec["reward"]), float(rec["solved"]), int(rec["episodes"]),
                                         float(rec["train_seconds"]), rec.get("commit"),
                                         recorded_unet_head(config.agent, config.unet_head_input), config.lr))
+    check_one_training_per_curve(points, str(root))
     return points
 
 
@@ -242,6 +244,26 @@ def _point_lines(path: str | Path) -> list[tuple[int, dict]]:
     return lines
 
 
+def check_one_training_per_curve(points, where: str) -> None:
+    """``ValueError`` when the points of one curve (task, demos, agent) were measured with several
+    U-Net heads, or trained at several known Adam rates: a mean over them would mix two networks
+    or two trainings. ``where`` (a file or a --root) starts the message."""
+    heads: dict[tuple, set] = {}
+    rates: dict[tuple, set] = {}
+    for p in points:
+        heads.setdefault((p.task, p.demos, p.agent), set()).add(p.unet_head_input)
+        if p.lr is not None:
+            rates.setdefault((p.task, p.demos, p.agent), set()).add(p.lr)
+    for (task, n, agent), found in heads.items():
+        if len(found) > 1:
+            raise ValueError(f"{where}: the points of {task} / {n} demos / {agent} were measured with the U-Net "
+                             f"heads {', '.join(sorted(found))}; choose one (--unet-head-input or --commits)")
+    for (task, n, agent), found in rates.items():
+        if len(found) > 1:
+            raise ValueError(f"{where}: the points of {task} / {n} demos / {agent} were trained at the Adam rates "
+                             f"{', '.join(f'{r:g}' for r in sorted(found))}; choose one (--commits, or one rate per --root)")
+
+
 def load_point_records(path: str | Path, tasks=None, demos=None, agents=None, commits=None,
                        heads=None) -> list[ConvergePoint]:
     """The points of a ``record_points`` file whose task, demos, agent, commit and U-Net head
@@ -267,20 +289,7 @@ def load_point_records(path: str | Path, tasks=None, demos=None, agents=None, co
         key = (p.task, p.demos, p.agent, p.seed, p.step, head)
         by_key.pop(key, None)
         by_key[key] = p
-    heads: dict[tuple, set] = {}
-    rates: dict[tuple, set] = {}
-    for p in by_key.values():
-        heads.setdefault((p.task, p.demos, p.agent), set()).add(p.unet_head_input)
-        if p.lr is not None:
-            rates.setdefault((p.task, p.demos, p.agent), set()).add(p.lr)
-    for (task, n, agent), found in heads.items():
-        if len(found) > 1:
-            raise ValueError(f"{path}: the points of {task} / {n} demos / {agent} were measured with the U-Net "
-                             f"heads {', '.join(sorted(found))}; choose one (--unet-head-input or --commits)")
-    for (task, n, agent), found in rates.items():
-        if len(found) > 1:
-            raise ValueError(f"{path}: the points of {task} / {n} demos / {agent} were trained at the Adam rates "
-                             f"{', '.join(f'{r:g}' for r in sorted(found))}; choose one (--commits)")
+    check_one_training_per_curve(by_key.values(), str(path))
     return list(by_key.values())
 
 
