@@ -164,8 +164,19 @@ def test_a_recorded_curve_trained_at_two_rates_is_refused(tmp_path):
     converge.record_points(records, at)
     with pytest.raises(ValueError, match="trained at the Adam rates 0.0003, 0.001"):
         converge.load_point_records(records)
+    # one --root whose two folders hold the same curve at two rates: --stored refuses it too
+    from etn.config import TrainConfig
+    from etn.run import config_path
+
+    for seed, lr in ((0, 1e-3), (1, 3e-4)):
+        out = converge.run_dir(tmp_path / "root", "block-insertion", "transporter", 1, seed, lr)
+        out.mkdir(parents=True)
+        TrainConfig(task="block-insertion", data="d", out=str(out), agent="transporter", demos=1, seed=seed,
+                    lr=lr).save(config_path(out))
+        (out / converge.POINTS_FILE).write_text(json.dumps(
+            {"10": {"reward": 0.5, "solved": 0.5, "episodes": 4, "train_seconds": 1.0}}))
     with pytest.raises(ValueError, match="root: the points of block-insertion / 1 demos / transporter were trained"):
-        converge.check_one_training_per_curve(at, "root")  # as --stored reads two rate folders of one root
+        converge.stored_points(tmp_path / "root")
     # an older line without a rate is not a conflict; it and the new line of the same point count once
     old = tmp_path / "old.jsonl"
     converge.record_points(old, [converge.ConvergePoint("block-insertion", 1, "transporter", 0, 10, 0.5, 0.5, 4, 1.0)])
