@@ -391,7 +391,8 @@ def print_table(points: list[ConvergePoint]) -> None:
 
 
 def plot(points: list[ConvergePoint], out: str | Path) -> Path:
-    """One panel per (task, demos), success vs SGD steps, one line per agent (mean ± std band)."""
+    """One panel per (task, demos), success vs SGD steps, one line per agent (mean ± std band), each
+    agent in the same colour in every panel."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -403,18 +404,20 @@ def plot(points: list[ConvergePoint], out: str | Path) -> Path:
     panels = sorted({(t, n) for t, n, _ in summary})
     if not panels:
         raise ValueError("no convergence points to plot")
+    agents = sorted({agent for _, _, agent in summary})  # one colour per agent in every panel
+    colours = {agent: f"C{i % 10}" for i, agent in enumerate(agents)}
     fig, axes = plt.subplots(len(panels), 1, figsize=(6, 3.2 * len(panels)), dpi=120, squeeze=False)
     for ax, (task, n) in zip(axes[:, 0], panels):
-        for (t, d, agent), by_step in summary.items():
+        for (t, d, agent), by_step in sorted(summary.items()):
             if (t, d) != (task, n):
                 continue
             xs = sorted(by_step)
             mean = [100 * by_step[x][0] for x in xs]
             std = [100 * by_step[x][1] for x in xs]
             seeds = max(by_step[x][2] for x in xs)
-            line, = ax.plot(xs, mean, marker="o", label=f"{agent} ({seeds} seed{'s' if seeds > 1 else ''})")
+            ax.plot(xs, mean, marker="o", color=colours[agent], label=f"{agent} ({seeds} seed{'s' if seeds > 1 else ''})")
             ax.fill_between(xs, [max(0.0, m - s) for m, s in zip(mean, std)], [min(100.0, m + s) for m, s in zip(mean, std)],
-                            color=line.get_color(), alpha=0.2)
+                            color=colours[agent], alpha=0.2)
         ax.set_title(f"{task}, {n} demo{'s' if n > 1 else ''}")
         ax.set_xscale("log")
         ax.set_xlabel("SGD steps")
