@@ -49,6 +49,23 @@ def test_summary_mean_and_std_over_seeds():
     assert (mean, std, n, seconds) == (0.75, 0.25, 2, 1.0)
 
 
+def test_plot_draws_each_agent_in_one_colour_in_every_panel(tmp_path, monkeypatch):
+    figures = []
+    monkeypatch.setattr("etn.viz.plots.save_png", lambda fig, out: figures.append(fig) or out)
+
+    def point(task, agent):
+        return converge.ConvergePoint(task, 10, agent, 0, 250, 0.5, 0.5, 20, 1.0)
+
+    # the second panel holds one agent fewer, so drawing order alone would shift its colours
+    converge.plot([point("a-task", "x"), point("a-task", "y"), point("a-task", "z"),
+                   point("b-task", "x"), point("b-task", "z")], tmp_path / "f.png")
+    (fig,) = figures
+    colours = [{line.get_label().split()[0]: line.get_color() for line in ax.get_lines()} for ax in fig.axes]
+    assert set(colours[0]) == {"x", "y", "z"} and set(colours[1]) == {"x", "z"}
+    assert colours[1]["z"] == colours[0]["z"] and colours[1]["x"] == colours[0]["x"]
+    assert len(set(colours[0].values())) == 3
+
+
 def test_bad_steps_are_refused(tmp_path):
     with pytest.raises(ValueError, match="positive"):
         converge.run(["block-insertion"], [1], ["equivariant"], [0, 10], [0], root=tmp_path)
