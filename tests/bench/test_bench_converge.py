@@ -199,3 +199,20 @@ def test_a_recorded_curve_trained_at_two_rates_is_refused(tmp_path):
     converge.record_points(old, [converge.ConvergePoint("block-insertion", 1, "transporter", 0, 10, 0.5, 0.5, 4, 1.0)])
     converge.record_points(old, [at[0]])
     assert [p.lr for p in converge.load_point_records(old)] == [1e-3]
+
+
+def test_point_records_come_in_the_order_asked_for(tmp_path):
+    """The group-size table lists C4, C6, C8 as --agents gives them, whatever order they were recorded in."""
+    def point(task, agent, step):
+        return converge.ConvergePoint(task, 10, agent, 0, step, 0.5, 0.5, 20, 1.0, "aaa")
+
+    path = tmp_path / "points.jsonl"
+    converge.record_points(path, [point("b-task", "equivariant", 500), point("b-task", "equivariant", 250),
+                                  point("a-task", "equivariant-c4", 250), point("b-task", "equivariant-c4", 250)])
+    got = converge.load_point_records(path, tasks=["a-task", "b-task"], agents=["equivariant-c4", "equivariant"])
+    assert [(p.task, p.agent, p.step) for p in got] == [
+        ("a-task", "equivariant-c4", 250), ("b-task", "equivariant-c4", 250),
+        ("b-task", "equivariant", 250), ("b-task", "equivariant", 500)]
+    rows = converge.best_points(got)
+    assert [(r.task, r.agent) for r in rows] == [("a-task", "equivariant-c4"), ("b-task", "equivariant-c4"),
+                                                 ("b-task", "equivariant")]

@@ -271,7 +271,9 @@ def load_point_records(path: str | Path, tasks=None, demos=None, agents=None, co
     the given lists (None: any). Where one (task, demos, agent, seed, step) was recorded at
     several of the kept commits, the last line counts, so a seed is never counted twice in a
     mean; a curve whose kept points were measured with several heads, or at several recorded Adam
-    rates, is refused (ValueError), since its mean would mix two networks or two trainings."""
+    rates, is refused (ValueError), since its mean would mix two networks or two trainings.
+    The points come in the order of the given lists (tasks, then demos, then agents; the file's
+    order where a list is None), then by seed and step, so the tables list the agents as asked."""
     from etn.agents.registry import recorded_unet_head
 
     by_key: dict[tuple, ConvergePoint] = {}
@@ -290,7 +292,13 @@ def load_point_records(path: str | Path, tasks=None, demos=None, agents=None, co
         by_key.pop(key, None)
         by_key[key] = p
     check_one_training_per_curve(by_key.values(), str(path))
-    return list(by_key.values())
+    points = list(by_key.values())
+
+    def rank(values, value):
+        return 0 if values is None else list(values).index(value)
+
+    return sorted(points, key=lambda p: (rank(tasks, p.task), rank(demos, p.demos), rank(agents, p.agent),
+                                         p.seed, p.step))
 
 
 def summarize(points: list[ConvergePoint]) -> dict:
