@@ -424,6 +424,8 @@ def bench_converge(
     best: bool = typer.Option(False, "--best", help="also print each curve's best step and its score at --at-step "
                                                     "(the paper's group-size table layout)"),
     at_step: Optional[int] = typer.Option(None, min=1, help="the fixed step of --best (default: the largest)"),
+    up_to: Optional[int] = typer.Option(None, min=1, help="with --from or --stored: only the checkpoints up to this "
+                                        "step (one budget for every curve of the table)"),
     stored: bool = typer.Option(False, "--stored", help="only print (and plot) the points already under --root"),
     record: Optional[Path] = typer.Option(None, help="append the points (with the commit that measured them) as "
                                           "JSON lines to this file, unless it holds them"),
@@ -437,16 +439,16 @@ def bench_converge(
     from etn.bench import converge
 
     try:
+        if up_to is not None and from_records is None and not stored:
+            raise ValueError("--up-to only filters the points of --from or --stored")
         if from_records is not None:
             points = converge.load_point_records(from_records, tasks.split(","), _ints(demos, "demos"),
                                                  agents.split(","), commits.split(",") if commits else None,
                                                  None if unet_head_input is None else [unet_head_input])
             if not points:
                 raise ValueError(f"{from_records} holds no points for these tasks, demos, agents and commits")
-            converge.print_table(points)
         elif stored:
             points = converge.stored_points(root)
-            converge.print_table(points)
         else:
             points = converge.run(
                 tasks.split(","), _ints(demos, "demos"), agents.split(","), _ints(steps, "steps"),
@@ -454,6 +456,10 @@ def bench_converge(
                 workers=workers, place_border=place_border,
                 unet_head_input=unet_head_input or TrainConfig.unet_head_input,
             )
+        if from_records is not None or stored:
+            if up_to is not None:
+                points = converge.points_up_to(points, up_to)
+            converge.print_table(points)
         if record is not None and from_records is None:
             converge.record_points(record, points)
         if plot is not None:

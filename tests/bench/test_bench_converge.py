@@ -216,3 +216,29 @@ def test_point_records_come_in_the_order_asked_for(tmp_path):
     rows = converge.best_points(got)
     assert [(r.task, r.agent) for r in rows] == [("a-task", "equivariant-c4"), ("b-task", "equivariant-c4"),
                                                  ("b-task", "equivariant")]
+
+
+def test_up_to_gives_every_curve_one_step_budget(tmp_path, capsys):
+    """A curve measured to step 1000 beside one measured to 500: --up-to 500 takes both bests within 500."""
+    from etn.cli import main
+
+    def point(agent, step, reward):
+        return converge.ConvergePoint("block-insertion", 1, agent, 0, step, reward, reward, 20, 1.0, "aaa")
+
+    path = tmp_path / "points.jsonl"
+    converge.record_points(path, [point("equivariant", 500, 0.6), point("equivariant", 1000, 0.9),
+                                  point("equivariant-c8", 500, 0.8)])
+    kept = converge.points_up_to(converge.load_point_records(path), 500)
+    assert {(b.agent, b.best, b.best_step) for b in converge.best_points(kept)} == {
+        ("equivariant", 0.6, 500), ("equivariant-c8", 0.8, 500)}
+    with pytest.raises(ValueError, match="no points at or before step 250"):
+        converge.points_up_to(kept, 250)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["bench", "converge", "--from", str(path), "--agents", "equivariant,equivariant-c8", "--up-to", "500",
+              "--best"])
+    assert exit_info.value.code == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert "block-insertion/equivariant/1@500=60" in last and "@1000" not in last
+    with pytest.raises(SystemExit) as exit_info:
+        main(["bench", "converge", "--up-to", "500", "--root", str(tmp_path / "none")])
+    assert exit_info.value.code == 2 and "--up-to only filters" in capsys.readouterr().err

@@ -332,6 +332,15 @@ class BestPoint:
     at: float | None  # None: that step was not evaluated
 
 
+def points_up_to(points: list[ConvergePoint], step: int) -> list[ConvergePoint]:
+    """The points at SGD steps <= ``step``: one step budget for every curve of a table, so a
+    curve measured further than the others does not get a later best (ValueError if none)."""
+    kept = [p for p in points if p.step <= step]
+    if not kept:
+        raise ValueError(f"no points at or before step {step}")
+    return kept
+
+
 def best_points(points: list[ConvergePoint], at_step: int | None = None) -> list[BestPoint]:
     """One ``BestPoint`` per (task, demos, agent); ``at_step``: default the largest step evaluated."""
     out = []
