@@ -456,12 +456,12 @@ def bench_converge(
                 workers=workers, place_border=place_border,
                 unet_head_input=unet_head_input or TrainConfig.unet_head_input,
             )
+        if record is not None and from_records is None:
+            converge.record_points(record, points)  # every point: --up-to only narrows what is shown
         if from_records is not None or stored:
             if up_to is not None:
                 points = converge.points_up_to(points, up_to)
             converge.print_table(points)
-        if record is not None and from_records is None:
-            converge.record_points(record, points)
         if plot is not None:
             converge.plot(points, plot)
         if best:

@@ -41,6 +41,17 @@ def test_tiny_grid_checkpoints_each_step_caches_and_plots(tmp_path, monkeypatch,
     assert set(summary[("block-insertion", 1, "equivariant")]) == {1, 2}
     png = converge.plot(points, tmp_path / "fig" / "converge.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # --up-to narrows what is shown, never what --stored --record keeps
+    from etn.cli import main
+
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["bench", "converge", "--stored", "--root", str(tmp_path), "--up-to", "1",
+              "--record", str(tmp_path / "all.jsonl")])
+    assert exit_info.value.code == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert "block-insertion/equivariant/1@1=" in last and "@2=" not in last
+    assert sorted(p.step for p in converge.load_point_records(tmp_path / "all.jsonl")) == [1, 2]
 
 
 def test_summary_mean_and_std_over_seeds():
