@@ -6,12 +6,14 @@ Heavy imports happen inside the commands so ``etn --help`` is instant.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Optional
 
 import typer
 
 from etn.config import TrainConfig
+from etn.precision import check_precision
 
 app = typer.Typer(
     help="Equivariant Transporter Networks: learn pick-and-place from a few demonstrations.",
@@ -152,6 +154,8 @@ def train(
     unet_head_input: str = typer.Option(TrainConfig.unet_head_input, help="what the equivariant U-Nets' last conv "
                                         "reads: leaky (the last block's leaky ReLU, so a net cannot go constant), "
                                         "sum (before its ReLU) or relu (as runs before this option)"),
+    precision: str = typer.Option(TrainConfig.precision, help="the networks' arithmetic: fp32 (exact symmetry) or "
+                                  "bf16 (autocast; ~2x faster where the CPU or GPU has bfloat16, README \"Speed\")"),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
     threads: Optional[int] = typer.Option(None, min=1, help="torch intra-op threads (default: torch's, one per core)"),
     ddp: int = typer.Option(0, min=0, help="data-parallel training in N processes on this machine (torchrun; gloo "
@@ -177,6 +181,7 @@ def train(
             batch_size=batch_size, lr=lr, lr_schedule=lr_schedule, augment=augment, seed=seed, device=device,
             eval_every=eval_every, eval_episodes=eval_episodes, save_every=save_every, eval_workers=eval_workers,
             stop_at=stop_at, padding=padding, place_border=place_border, unet_head_input=unet_head_input,
+            precision=precision,
         )
         result = run_training(config)
     except ValueError as err:
@@ -193,6 +198,7 @@ def evaluate(
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
     workers: int = typer.Option(1, min=1, help="processes playing the episodes (each its own simulator and "
                                                "policy copy, one torch thread); same rewards as 1"),
+    precision: Optional[str] = typer.Option(None, help="fp32 or bf16 (default: the run's, `etn train --precision`)"),
 ) -> None:
     """Roll the policy out on unseen test seeds; report mean reward, the share solved and the wall time."""
     from etn.checkpoint import CheckpointError, list_checkpoints
@@ -206,6 +212,9 @@ def evaluate(
         result = None
         for w in which:
             agent, coder, config, step = load_agent(run, w, device)
+            if precision is not None:  # the workers (--workers) rebuild the agent from the config
+                config = dataclasses.replace(config, precision=precision)
+                agent.precision = check_precision(precision, next(agent.parameters()).device)
             frames = [] if video else None
             result = evaluate_agent(agent, coder, config.task, episodes, next(agent.parameters()).device.type,
                                     progress=True, frames=frames, workers=workers, config=config)
@@ -288,6 +297,7 @@ def bench_model(
     threads: Optional[int] = typer.Option(None, min=1, help="torch intra-op threads (default: torch's)"),
     json_out: Optional[Path] = typer.Option(None, "--json", help="also write the rows to this JSON file"),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
+    precision: str = typer.Option("fp32", help="comma-separated precisions, timed side by side: fp32, bf16"),
 ) -> None:
     """Parameters, step time, act time and memory of every agent, side by side."""
     from etn.bench import model as bench
@@ -303,10 +313,12 @@ def bench_model(
             budget_s=budget,
             threads=threads,
             device=device,
+            precisions=tuple(precision.split(",")),
         )
     except ValueError as err:
         _fail(str(err))
-    ratios = ",".join(f"{r['size']}/b{r['batch']}:{r['vs_transporter']:.2f}" for r in rows
+    ratios = ",".join(f"{r['size']}/b{r['batch']}{'' if r['precision'] == 'fp32' else '/' + r['precision']}:"
+                      f"{r['vs_transporter']:.2f}" for r in rows
                       if r["agent"] == "equivariant" and r.get("vs_transporter") is not None)
     _emit(command="bench-model", rows=len(rows), **({"ratio": ratios} if ratios else {}))
 

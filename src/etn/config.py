@@ -76,13 +76,17 @@ class TrainConfig:
     #: ``ModelConfig.unet_head_input``'s default, "leaky" (the last block's leaky ReLU), "sum"
     #: (before its ReLU), or "relu" (what every run saved before this field existed did, ``from_dict``)
     unet_head_input: str = "leaky"
+    #: the networks' arithmetic (``etn.precision.PRECISIONS``): "fp32" (exact symmetry), or "bf16"
+    #: autocast (about 2x the convolution throughput where the hardware has bfloat16); an
+    #: execution setting, so a resume may change it, and the policy acts at it unless told otherwise
+    precision: str = "fp32"
     version: int = field(default=1)
 
     #: fields that may differ when a run is resumed (they do not change the model or data)
     #: fields of older run configs that are ignored when loading (the networks own them now)
     LEGACY_FIELDS = ("n_rotations", "n_pick_angles")
     RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "eval_seed_start", "save_every", "eval_workers",
-                         "device", "out", "stop_at")
+                         "device", "out", "stop_at", "precision")
     #: the ``etn.models.config.ModelConfig`` fields a run sets (``model_fields``); ModelConfig
     #: validates them and the registries build the networks with them
     MODEL_FIELDS = ("padding", "place_border", "unet_head_input")
@@ -101,7 +105,9 @@ class TrainConfig:
         if self.stop_at is not None and not 0 < float(self.stop_at) <= 1:
             raise ValueError(f"stop_at is a mean reward in (0, 1], got {self.stop_at}")
         from etn.models.config import ModelConfig
+        from etn.precision import check_precision
 
+        check_precision(self.precision)
         ModelConfig(**self.model_fields())  # its one-line errors name a bad value
 
     def model_fields(self) -> dict:

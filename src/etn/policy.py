@@ -26,6 +26,7 @@ from etn.agents.registry import build_agent
 from etn.checkpoint import CheckpointError, latest_valid_checkpoint, list_checkpoints, load_checkpoint, read_metadata
 from etn.config import TrainConfig, resolve_device
 from etn.io import warn
+from etn.precision import check_precision
 from etn.run import best_step
 
 
@@ -115,7 +116,9 @@ class Policy:
             if self.agent.goal_conditioned:
                 validate_goal(obs, self.coder.bounds)
             # a goal image given to a policy trained without goals is ignored, and so is a state
-        return self.agent.plan(self.agent.observation_input(obs, self.device), self.coder)
+        x = self.agent.observation_input(obs, self.device)
+        with self.agent.autocast():  # the agent's precision (etn.precision)
+            return self.agent.plan(x, self.coder)
 
     def act(self, obs: dict) -> dict:
         """Pick and place poses (x, y, theta) in world metres and radians."""
@@ -181,7 +184,8 @@ def load_agent(path: str | Path, which: str | int = "last", device: str = "auto"
     return agent.to(resolve_device(device)), coder, config, meta["step"]
 
 
-def load_policy(path: str | Path, device: str = "auto", checkpoint: str | int = "last") -> Policy:
+def load_policy(path: str | Path, device: str = "auto", checkpoint: str | int = "last",
+                precision: str | None = None) -> Policy:
     """Load a trained policy from a run folder or a checkpoint file (no simulator import).
 
     Args:
@@ -190,7 +194,11 @@ def load_policy(path: str | Path, device: str = "auto", checkpoint: str | int = 
         checkpoint: ``"last"`` (default: the newest checkpoint that verifies), ``"best"`` (the
             step of the best validation evaluation; an error for a run without ``--eval-every``)
             or a step number; see :func:`resolve_checkpoint`. ``Policy.step`` says which was loaded.
+        precision: the networks' arithmetic (``etn.precision.PRECISIONS``); None: the run's
+            (``TrainConfig.precision``, "fp32" for runs saved before it existed).
     """
     device = resolve_device(device)
     agent, coder, config, step = load_agent(path, checkpoint, device)
+    if precision is not None:
+        agent.precision = check_precision(precision, device)
     return Policy(agent, coder, config, device=device, step=step)

@@ -30,6 +30,7 @@ from etn.checkpoint import checkpoint_name, latest_valid_checkpoint, load_checkp
 from etn.config import TrainConfig, resolve_device
 from etn.data.dataset import DemoDataset
 from etn.io import clean_temp_files, folder_lock, warn
+from etn.precision import check_precision
 from etn.run import append_metrics, config_path, eval_curve, score, tensorboard_writer, train_seconds, truncate_metrics
 
 
@@ -160,6 +161,8 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     _check_goal(dataset, agent, config, bool(task.goal_conditioned))
     _check_state(dataset, agent, config)
     agent.to(device)
+    if ranks.main:
+        check_precision(config.precision, device)  # warns where bf16 is emulated (slow)
     optimizer = torch.optim.Adam(agent.parameters(), lr=config.lr)
 
     if not ranks.main:  # rank 0 holds the lock and writes; the others follow its checkpoint
@@ -263,7 +266,8 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress, r
     for step in range(first, config.steps + 1):
         batch = dataset.batch(config.batch_size, rng, part=(ranks.rank, ranks.world), images=images)
         inputs, labels = agent.training_batch(batch, coder, device)
-        loss, metrics = loss_of(inputs, labels)
+        with agent.autocast():  # the run's precision (etn.precision); backward runs outside it
+            loss, metrics = loss_of(inputs, labels)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         for group in optimizer.param_groups:

@@ -12,6 +12,8 @@ pick/place agent of the Transporter family (``Agent``).
   (``"loss"``: the total; ``"loss/<term>"``: its terms);
 * ``observation_input(obs, device) -> x``: one observation, already checked by
   ``etn.policy.Policy``, as a batch of one;
+* ``precision`` / ``autocast()``: the arithmetic of the networks (``etn.precision``), and the
+  context that training and the policy enter around ``loss`` and ``plan``;
 * ``plan(x, coder) -> dict``: the decision on that batch of one: ``action``
   (``{"pick": (x, y, theta), "place": ...}``, world metres / radians), ``pick_uv`` /
   ``place_uv`` (the cells of its pick and place), ``place_bin`` (None for agents that
@@ -43,6 +45,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from etn.models.preprocess import preprocess, preprocess_stacked
+from etn.precision import autocast, check_precision
 
 #: What an agent reads (``BaseAgent.inputs``).
 INPUTS = ("image", "goal", "state")
@@ -60,6 +63,22 @@ class BaseAgent(nn.Module):
         if inputs not in INPUTS:
             raise ValueError(f"agent inputs must be one of {INPUTS}, got {inputs!r}")
         self.inputs = inputs
+        self.precision = "fp32"
+
+    @property
+    def precision(self) -> str:
+        """The networks' arithmetic, one of ``etn.precision.PRECISIONS`` ("fp32" unless set)."""
+        return self._precision
+
+    @precision.setter
+    def precision(self, value: str) -> None:
+        self._precision = check_precision(value)
+
+    def autocast(self):
+        """The context to call ``loss`` or ``plan`` in: ``etn.precision.autocast`` at ``precision``
+        on the device of the agent's parameters (a no-op for fp32). Backward runs outside it."""
+        device = next((p.device for p in self.parameters()), "cpu")
+        return autocast(device, self.precision)
 
     @property
     def goal_conditioned(self) -> bool:
@@ -198,8 +217,8 @@ class Agent(BaseAgent):
             "pick_bin": pick_bin,
             "place_uv": divmod(cell, w),
             "place_bin": int(place_bin),
-            "pick_logits": pick_map,
-            "place_logits": place_logits,
+            "pick_logits": pick_map.float(),  # float32 at every precision (etn.precision)
+            "place_logits": place_logits.float(),
         }
 
     def plan(self, x: torch.Tensor, coder) -> dict:

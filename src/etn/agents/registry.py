@@ -223,7 +223,10 @@ BUILDERS: dict[str, Callable] = {"pick-place": _pick_place, "form2fit": _form2fi
 def build_agent(config) -> tuple[BaseAgent, ActionCoder]:
     """The agent and action coder of a ``TrainConfig`` (fields agent, size, gripper, state_slots).
 
-    The coder's bin counts are those of the networks built (their one source).
+    The coder's bin counts are those of the networks built (their one source). The agent runs
+    its networks at the config's ``precision`` (``BaseAgent.precision``).
     """
     s = spec(config.agent)
-    return BUILDERS[s.kind](s, config)
+    agent, coder = BUILDERS[s.kind](s, config)
+    agent.precision = getattr(config, "precision", "fp32")
+    return agent, coder

@@ -48,6 +48,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from etn.config import resolve_device
+from etn.precision import check_precision
 
 H, W = 320, 160
 LR = 1e-4
@@ -163,7 +164,7 @@ class _Agent:
     same code that ``etn train`` and the policy API run.
     """
 
-    def __init__(self, name: str, size: str, device):
+    def __init__(self, name: str, size: str, device, precision: str = "fp32"):
         import torch
 
         from etn.agents.agent import Agent
@@ -174,6 +175,7 @@ class _Agent:
         t0 = time.perf_counter()
         models = build_networks(name, size)
         self.agent = Agent(pick=models["pick"], place=models["place"], angle=models.get("pick_angle")).to(device)
+        self.agent.precision = precision
         self.build_s = time.perf_counter() - t0
         self.params = [p for p in self.agent.parameters() if p.requires_grad]
         self.n_params = sum(p.numel() for p in self.params)
@@ -183,14 +185,16 @@ class _Agent:
     def train_step(self, obs, labels) -> None:
         self.agent.train()
         self.opt.zero_grad(set_to_none=True)  # gradients are allocated inside the measured step
-        loss, _ = self.agent.loss(obs, labels)
+        with self.agent.autocast():  # as etn.train does
+            loss, _ = self.agent.loss(obs, labels)
         loss.backward()
         self.opt.step()
         self.losses.append(float(loss.detach()))
 
     def act(self, obs) -> dict:
         self.agent.eval()
-        return self.agent.act(obs)
+        with self.agent.autocast():  # as etn.policy.Policy does
+            return self.agent.act(obs)
 
 
 def _labels(batch: int, h: int, w: int, n_rotations: int, g, device):
@@ -260,10 +264,11 @@ def run(
     seed: int = 0,
     threads: int | None = None,
     progress=None,
+    precisions: Sequence[str] = ("fp32",),
 ) -> list[dict]:
-    """Measure every (size, agent, batch), agents side by side; one dict per configuration.
+    """Measure every (size, agent, batch, precision), agents side by side; one dict per configuration.
 
-    Keys: agent, size, batch, device, shape, threads, params, build_s; act_s, act_cpu_s,
+    Keys: agent, size, batch, precision, device, shape, threads, params, build_s; act_s, act_cpu_s,
     act_mb (first batch only; ``act`` runs at batch 1); step_s, step_cpu_s (process CPU
     time of all threads, less sensitive than wall time to other load), repeats (timed
     calls: ``repeats``, fewer only under ``budget_s`` seconds per job), step_mb (peak
@@ -272,7 +277,9 @@ def run(
     high-water mark cannot be reset), first_loss (first batch size only: the untrained
     model's loss, about ln(HW) + ln(36HW) = 25.3 at 320 x 160 for untrained suction agents),
     vs_transporter (step_s over the Transporter's (suction) or Transporter gripper's
-    (gripper agents) at the same size and batch; None if that was not measured).
+    (gripper agents) at the same size, batch and precision; None if that was not measured).
+    ``precisions`` (``etn.precision.PRECISIONS``): each agent is built once per precision and the
+    copies are interleaved with the rest of its group, so fp32 and bf16 are timed side by side.
     A configuration that fails (e.g. out of memory) gives a row with ``error``.
     ``shape`` is (H, W) of the random observations (multiples of 16). ``threads`` sets
     ``torch.set_num_threads`` for the run (restored afterwards); on a machine shared with
@@ -292,30 +299,36 @@ def run(
     for s in sizes:
         if s not in SIZES:
             raise ValueError(f"unknown size {s!r}; expected some of {SIZES}")
+    precisions = tuple(precisions) if precisions else ("fp32",)
     dev = torch.device(resolve_device(device))
+    for p in precisions:
+        check_precision(p, dev)  # a ValueError naming the choices; a warning where bf16 is emulated
     h, w = (int(x) for x in shape)
     previous_threads = torch.get_num_threads()
     if threads is not None:
         torch.set_num_threads(threads)
     try:
-        rows = _run(sizes, agents, dev, repeats, batches, warmup, budget_s, h, w, seed, progress)
+        rows = _run(sizes, agents, precisions, dev, repeats, batches, warmup, budget_s, h, w, seed, progress)
     finally:
         torch.set_num_threads(previous_threads)
-    by_key = {(r["agent"], r["size"], r["batch"]): r for r in rows}
+    by_key = {(r["agent"], r["size"], r["batch"], r["precision"]): r for r in rows}
     for r in rows:
-        base = by_key.get((_baseline(r["agent"]), r["size"], r["batch"]))
+        base = by_key.get((_baseline(r["agent"]), r["size"], r["batch"], r["precision"]))
         ok = base is not None and "step_s" in base and "step_s" in r
         r["vs_transporter"] = r["step_s"] / base["step_s"] if ok else None
     return rows
 
 
-def _run(sizes, agents, dev, repeats, batches, warmup, budget_s, h, w, seed, progress) -> list[dict]:
+def _run(sizes, agents, precisions, dev, repeats, batches, warmup, budget_s, h, w, seed, progress) -> list[dict]:
     import torch
 
     rows = []
     for size in sizes:
-        torch.manual_seed(seed)
-        built = {a: _Agent(a, size, dev) for a in agents}
+        built = {}  # (agent, precision) -> _Agent; the same initial weights at every precision
+        for a in agents:
+            for p in precisions:
+                torch.manual_seed(seed)
+                built[(a, p)] = _Agent(a, size, dev, p)
         g = torch.Generator().manual_seed(seed)
         for i, batch in enumerate(batches):
             # The same observations and labels for every agent.
@@ -327,9 +340,9 @@ def _run(sizes, agents, dev, repeats, batches, warmup, budget_s, h, w, seed, pro
             # Interleave within each comparison group (suction agents with the Transporter,
             # gripper agents with the Transporter gripper): the gripper baseline's long steps
             # would otherwise make every round minutes long and the load drift within it.
-            groups: dict[str, list[str]] = {}
+            groups: dict[str, list[tuple]] = {}
             for a in built:
-                groups.setdefault(_baseline(a), []).append(a)
+                groups.setdefault(_baseline(a[0]), []).append(a)
             acts, steps = {}, {}
             for members in groups.values():
                 if i == 0:
@@ -343,7 +356,7 @@ def _run(sizes, agents, dev, repeats, batches, warmup, budget_s, h, w, seed, pro
                 ))
             for a, ag in built.items():
                 row = {
-                    "agent": a, "size": size, "batch": batch, "device": str(dev), "shape": [h, w],
+                    "agent": a[0], "size": size, "batch": batch, "precision": a[1], "device": str(dev), "shape": [h, w],
                     "threads": torch.get_num_threads(), "params": ag.n_params, "build_s": ag.build_s,
                 }
                 res = steps[a]
@@ -388,18 +401,20 @@ def table(rows: list[dict]):
         h, w = rows[0].get("shape", [H, W])
         where = f"{rows[0]['device']}, {h}x{w}, threads {rows[0].get('threads', '?')}"
     t = Table(title=f"etn bench model ({where}; medians, agents interleaved)")
-    for name in ("agent", "size", "batch", "params", "train step", "step cpu", "vs transporter", "act",
+    for name in ("agent", "size", "batch", "precision", "params", "train step", "step cpu", "vs transporter", "act",
                  "train mem", "act mem", "loss0"):
-        t.add_column(name, justify="left" if name in ("agent", "size") else "right")
+        t.add_column(name, justify="left" if name in ("agent", "size", "precision") else "right")
     for r in rows:
+        precision = r.get("precision", "fp32")
         if "error" in r:
-            t.add_row(r["agent"], r["size"], str(r["batch"]), "", f"error: {r['error'][:60]}", *[""] * 6)
+            t.add_row(r["agent"], r["size"], str(r["batch"]), precision, "", f"error: {r['error'][:60]}", *[""] * 6)
             continue
         vs = r.get("vs_transporter")
         t.add_row(
             r["agent"],
             r["size"],
             str(r["batch"]),
+            precision,
             f"{r['params'] / 1e6:.2f} M",
             f"{r['step_s']:.3f} s",
             f"{r['step_cpu_s']:.2f} s",
@@ -423,6 +438,7 @@ def main(
     budget_s: float | None = None,
     threads: int | None = None,
     console=None,
+    precisions: Sequence[str] = ("fp32",),
 ) -> list[dict]:
     """Run the benchmark, print a live progress line per configuration and the table; return the rows."""
     from rich.console import Console
@@ -437,11 +453,12 @@ def main(
             console.print(f"[red]{r['agent']} {r['size']} b{r['batch']}: {r['error']}[/red]")
         else:
             console.print(
-                f"{r['agent']:<20} {r['size']:<8} b{r['batch']:<3} step {r['step_s']:.3f} s "
+                f"{r['agent']:<20} {r['size']:<8} b{r['batch']:<3} {r['precision']:<5} step {r['step_s']:.3f} s "
                 f"(cpu {r['step_cpu_s']:.2f} s, {r['repeats']} repeats)"
             )
 
-    rows = run(sizes, agents, device, repeats, batches, warmup, budget_s=budget_s, threads=threads, progress=progress)
+    rows = run(sizes, agents, device, repeats, batches, warmup, budget_s=budget_s, threads=threads, progress=progress,
+               precisions=precisions)
     console.print(table(rows))
     if json_out is not None:
         from etn.io import atomic_write_text

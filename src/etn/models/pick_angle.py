@@ -11,6 +11,7 @@ import torch.nn.functional as F
 from etn.models.config import ModelConfig
 from etn.models.preprocess import crop_around
 from etn.nn.equivariant import QUOTIENT, TRIVIAL, EquivariantConv, ResidualBlock, max_pool
+from etn.precision import float32_head
 
 __all__ = ["EquivariantPickAngle"]
 
@@ -58,7 +59,7 @@ class EquivariantPickAngle(nn.Module):
         for block in self.blocks:
             h = block(max_pool(h))
         h = F.relu(self.conv(max_pool(h)))
-        return self.head(h).mean(dim=(-2, -1))
+        return float32_head(self.head, h).mean(dim=(-2, -1))  # float32 logits under bf16 (etn.precision)
 
     def forward(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
         return self.forward_crop(crop_around(obs, pick_uv, self.radius))

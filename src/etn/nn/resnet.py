@@ -26,6 +26,8 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from etn.precision import float32_head
+
 #: Channel widths of the stages, full resolution first.
 WIDTHS: dict[str, tuple[int, ...]] = {
     "default": (64, 128, 256, 512),
@@ -138,7 +140,7 @@ class HourglassResNet(nn.Module):
         for block, size in zip(reversed(self.up), reversed(sizes)):
             x = F.interpolate(x, size=size, mode="bilinear", align_corners=False)
             x = block(x)
-        return self.head(self.final(x))
+        return float32_head(self.head, self.final(x))  # float32 logits under bf16 autocast (etn.precision)
 
 
 def count_parameters(module: nn.Module) -> int:

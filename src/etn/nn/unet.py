@@ -44,6 +44,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from etn.nn.equivariant import REGULAR, TRIVIAL, EquivariantConv, ResidualBlock, max_pool, upsample
+from etn.precision import float32_head
 
 __all__ = ["HEAD_INPUTS", "EquivariantUNet", "check_unet_size"]
 
@@ -132,4 +133,4 @@ class EquivariantUNet(nn.Module):
             h = F.relu(h)
         elif self.head_input == "leaky":
             h = F.leaky_relu(h, LEAKY_SLOPE)
-        return self.head(h)
+        return float32_head(self.head, h)  # logits in float32 under bf16 autocast (etn.precision)
