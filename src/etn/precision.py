@@ -8,8 +8,11 @@
     parameters, their gradients and Adam's moments stay float32, and so do the ops autocast
     keeps in float32 (the FFT correlation of the place step, the softmax and cross-entropy).
     The last layer of every network (``float32_head``: the U-Nets', the ResNets', f_theta's) runs
-    in float32, so the pick and place logits, and their argmax, are not rounded to 8 bits. Equivariance then
-    holds to bfloat16 rounding (about 1e-2 relative), not exactly.
+    in float32, so the pick and place logits, and their argmax, are not rounded to 8 bits.
+    The outputs differ from fp32 by about 1e-2 relative; the symmetry is kept (rounding to
+    bfloat16 is elementwise, so it commutes with the pixel permutation of a grid rotation, and the
+    products accumulate in float32: a rotated input gave the rotated output to 3e-7 relative,
+    ``tests/nn/test_precision.py``).
 
 ``bf16`` pays where the hardware multiplies bfloat16 natively: a CUDA GPU of compute
 capability 8.0 or more, or a CPU with AVX512-BF16 or AMX (``native_bf16``). Elsewhere torch

@@ -136,3 +136,31 @@ def test_the_command_ends_with_the_equivariant_over_transporter_ratios(monkeypat
     rows = json.loads((tmp_path / "rows.json").read_text())
     eq = next(r for r in rows if r["agent"] == "equivariant")
     assert last.startswith("command=bench-model") and f"ratio=lite/b1:{eq['vs_transporter']:.2f}" in last
+
+
+def test_precisions_are_timed_side_by_side_and_named_in_the_ratio(monkeypatch, tmp_path):
+    from typer.testing import CliRunner
+
+    from etn.cli import app
+
+    monkeypatch.setattr(registry, "build_networks", _tiny_models)
+    rows = bench.run(sizes=("lite",), agents=("transporter", "equivariant-place"), device="cpu", repeats=1,
+                     warmup=0, batches=(1,), shape=(32, 32), precisions=("fp32", "bf16"))
+    assert [(r["agent"], r["precision"]) for r in rows] == [
+        ("transporter", "fp32"), ("transporter", "bf16"), ("equivariant-place", "fp32"), ("equivariant-place", "bf16")
+    ]
+    by = {(r["agent"], r["precision"]): r for r in rows}
+    for p in ("fp32", "bf16"):  # each against the Transporter at the same precision
+        assert by["equivariant-place", p]["vs_transporter"] == pytest.approx(
+            by["equivariant-place", p]["step_s"] / by["transporter", p]["step_s"])
+    # the same initial weights: the untrained losses agree to bfloat16 rounding
+    assert by["transporter", "bf16"]["first_loss"] == pytest.approx(by["transporter", "fp32"]["first_loss"], rel=0.02)
+    runner = CliRunner()
+    out = runner.invoke(app, ["bench", "model", "--sizes", "lite", "--agents", "equivariant,transporter",
+                              "--batches", "1", "--repeats", "1", "--warmup", "0", "--threads", "1",
+                              "--precision", "fp32,bf16"])
+    assert out.exit_code == 0, out.output
+    last = out.output.strip().splitlines()[-1]
+    assert "ratio=lite/b1:" in last and ",lite/b1/bf16:" in last, last
+    bad = runner.invoke(app, ["bench", "model", "--sizes", "lite", "--precision", "fp16"])
+    assert bad.exit_code != 0 and "precision must be one of fp32, bf16, got 'fp16'" in bad.output
