@@ -175,3 +175,32 @@ def test_filter_is_reused_outside_autograd_until_the_weights_change():
         torch.testing.assert_close(after, conv._expand())
         conv.load_state_dict({k: v * 2 for k, v in conv.state_dict().items()})
         torch.testing.assert_close(conv.filter(), conv._expand())
+
+
+@pytest.mark.parametrize("shape,p", [((2, 3, 7, 5), 1), ((1, 4, 6, 9), 2), ((1, 2, 1, 4), 1), ((1, 2, 3, 1), 2)])
+def test_replicate_pad_and_its_gradient_are_torchs(shape, p):
+    from etn.nn.equivariant import replicate_pad
+
+    torch.manual_seed(0)
+    x = torch.randn(*shape, dtype=torch.float64, requires_grad=True)
+    g = torch.randn(shape[0], shape[1], shape[2] + 2 * p, shape[3] + 2 * p, dtype=torch.float64)
+    ours = replicate_pad(x, p)
+    ref = torch.nn.functional.pad(x, (p, p, p, p), mode="replicate")
+    assert torch.equal(ours, ref)
+    (a,) = torch.autograd.grad(ours, x, g)
+    (b,) = torch.autograd.grad(ref, x, g)
+    assert torch.allclose(a, b, rtol=0, atol=1e-12), (a - b).abs().max()
+    assert torch.autograd.gradcheck(lambda t: replicate_pad(t, p), (x,))
+
+
+def test_replicate_pad_keeps_bfloat16_under_autocast():
+    from etn.nn.equivariant import replicate_pad
+
+    x = torch.randn(1, 3, 8, 6).bfloat16().requires_grad_()
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        y = replicate_pad(x, 1)
+        assert y.dtype == torch.bfloat16  # torch's F.pad would return float32 here
+    g = torch.randn(1, 3, 10, 8).bfloat16()
+    (a,) = torch.autograd.grad(y, x, g)
+    (b,) = torch.autograd.grad(torch.nn.functional.pad(x.float(), (1, 1, 1, 1), mode="replicate"), x, g.float())
+    assert a.dtype == torch.bfloat16 and torch.equal(a, b.bfloat16())  # summed in float32, rounded once

@@ -65,6 +65,7 @@ __all__ = [
     "EquivariantConv",
     "ResidualBlock",
     "max_pool",
+    "replicate_pad",
     "upsample",
     "learnable_state_dict",
     "count_parameters",
@@ -249,7 +250,7 @@ class EquivariantConv(nn.Module):
             bias = self.bias.repeat_interleave(self.out_size)
         p = self.kernel_size // 2
         if self.padding == "replicate" and p:
-            return F.conv2d(F.pad(x, (p, p, p, p), mode="replicate"), self.filter(), bias, stride=self.stride)
+            return F.conv2d(replicate_pad(x, p), self.filter(), bias, stride=self.stride)
         return F.conv2d(x, self.filter(), bias, stride=self.stride, padding=p)
 
     def extra_repr(self) -> str:
@@ -285,6 +286,60 @@ class ResidualBlock(nn.Module):
     def forward(self, x: torch.Tensor, relu: bool = True) -> torch.Tensor:
         y = self.conv2(F.relu(self.conv1(x))) + self.skip(x)
         return F.relu(y) if relu else y
+
+
+class _ReplicatePad(torch.autograd.Function):
+    """``F.pad(x, (p,) * 4, mode="replicate")`` with a backward that sums the border into the edge.
+
+    torch's own backward (``replication_pad2d_backward``) took 10.5 ms for a (1, 72, 320, 160)
+    float32 map where this one takes 4.2 ms, and 45 ms against 9.8 ms for a (1, 288, 320, 160)
+    bfloat16 one (2 threads, forward included; docs/SPEED.md). Low-precision gradients are
+    summed in float32 and rounded once, as torch's kernel does.
+    """
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, p: int) -> torch.Tensor:
+        ctx.p = p
+        return _pad_replicate(x, p)
+
+    @staticmethod
+    def backward(ctx, g: torch.Tensor):
+        p, dtype = ctx.p, g.dtype
+        if dtype not in (torch.float32, torch.float64):
+            g = g.float()
+        gx = g[..., p:-p, p:-p].clone()  # (.., H, W): each input pixel's own copy
+        gx[..., 0, :] += g[..., :p, p:-p].sum(-2)  # the rows above repeat row 0, those below row H-1
+        gx[..., -1, :] += g[..., -p:, p:-p].sum(-2)
+        gx[..., :, 0] += g[..., p:-p, :p].sum(-1)  # the columns left and right, rows 0..H-1
+        gx[..., :, -1] += g[..., p:-p, -p:].sum(-1)
+        gx[..., 0, 0] += g[..., :p, :p].sum((-2, -1))  # the four corner blocks repeat the corners
+        gx[..., 0, -1] += g[..., :p, -p:].sum((-2, -1))
+        gx[..., -1, 0] += g[..., -p:, :p].sum((-2, -1))
+        gx[..., -1, -1] += g[..., -p:, -p:].sum((-2, -1))
+        return gx.to(dtype), None
+
+
+def _pad_replicate(x: torch.Tensor, p: int) -> torch.Tensor:
+    # Autocast lists replicate padding among the float32 ops: a bfloat16 map would come back as
+    # float32 and be cast back by the next conv, two copies per conv. Padding is exact in any
+    # dtype, so it runs outside autocast, in the dtype it is given.
+    if torch.is_autocast_enabled(x.device.type):
+        with torch.autocast(x.device.type, enabled=False):
+            return F.pad(x, (p, p, p, p), mode="replicate")
+    return F.pad(x, (p, p, p, p), mode="replicate")
+
+
+def replicate_pad(x: torch.Tensor, p: int) -> torch.Tensor:
+    """(B, C, H, W) -> (B, C, H + 2p, W + 2p), the edge pixels repeated p times (``F.pad``'s
+    "replicate"), in x's dtype under autocast too, with a faster backward (``_ReplicatePad``).
+    p = 0 returns x."""
+    if p == 0:
+        return x
+    if p < 0:
+        raise ValueError(f"padding must be >= 0, got {p}")
+    if not torch.is_grad_enabled() or not x.requires_grad:
+        return _pad_replicate(x, p)
+    return _ReplicatePad.apply(x, p)
 
 
 def _pool_axis(size: int) -> tuple[int, int]:
