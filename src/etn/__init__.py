@@ -18,15 +18,16 @@ def make_env(task: str, **kwargs):
     return _make_env(task, **kwargs)
 
 
-def load_policy(path, device: str = "auto", checkpoint="last"):
+def load_policy(path, device: str = "auto", checkpoint="last", precision=None):
     """Load a trained policy from a run folder or checkpoint file (no simulator import).
 
     ``checkpoint``: ``"last"`` (default), ``"best"`` (best validation step) or a step number;
-    see ``etn.policy.load_policy``.
+    ``precision``: "fp32" or "bf16" (``etn.precision``; default: the run's); see
+    ``etn.policy.load_policy``.
     """
     from etn.policy import load_policy as _load_policy
 
-    return _load_policy(path, device=device, checkpoint=checkpoint)
+    return _load_policy(path, device=device, checkpoint=checkpoint, precision=precision)
 
 
 def _register() -> None:

@@ -35,6 +35,22 @@ def test_act_returns_world_poses_inside_the_workspace(run_dir):
         assert geometry.in_workspace((x, y)) and -np.pi <= theta < np.pi
 
 
+def test_a_policy_acts_at_the_runs_precision_or_the_one_asked_for(run_dir):
+    import etn
+
+    fp32 = etn.load_policy(run_dir, device="cpu")
+    assert fp32.agent.precision == "fp32"  # the run trained (and saved) at fp32
+    bf16 = etn.load_policy(run_dir, device="cpu", precision="bf16")
+    assert bf16.agent.precision == "bf16"
+    a, b = fp32.plan(_obs()), bf16.plan(_obs())
+    assert b["pick_logits"].dtype == a["pick_logits"].dtype
+    # the same maps to bfloat16 rounding (the heads run in float32)
+    scale = float(a["place_logits"].abs().max())
+    assert float((a["place_logits"] - b["place_logits"]).abs().max()) < 0.05 * scale
+    with pytest.raises(ValueError, match="precision must be one of fp32, bf16"):
+        etn.load_policy(run_dir, device="cpu", precision="int8")
+
+
 def test_policy_import_does_not_load_the_simulator(run_dir):
     import subprocess
     import sys

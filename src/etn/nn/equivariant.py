@@ -291,10 +291,11 @@ class ResidualBlock(nn.Module):
 class _ReplicatePad(torch.autograd.Function):
     """``F.pad(x, (p,) * 4, mode="replicate")`` with a backward that sums the border into the edge.
 
-    torch's own backward (``replication_pad2d_backward``) took 10.5 ms for a (1, 72, 320, 160)
-    float32 map where this one takes 4.2 ms, and 45 ms against 9.8 ms for a (1, 288, 320, 160)
-    bfloat16 one (2 threads, forward included; docs/SPEED.md). Low-precision gradients are
-    summed in float32 and rounded once, as torch's kernel does.
+    Used for bfloat16 and float16 maps only: torch's own backward (``replication_pad2d_backward``)
+    took 45 ms for a (1, 288, 320, 160) bfloat16 map where this one takes 9.8 ms (2 threads, the
+    forward included), and the default f_p forward + backward under bf16 autocast went from 2.10
+    to 1.91 s; for float32 torch's is the faster (that f_p: 3.15 s against 3.39 s; docs/SPEED.md).
+    The gradients are summed in float32 and rounded once, as torch's kernel does.
     """
 
     @staticmethod
@@ -331,15 +332,15 @@ def _pad_replicate(x: torch.Tensor, p: int) -> torch.Tensor:
 
 def replicate_pad(x: torch.Tensor, p: int) -> torch.Tensor:
     """(B, C, H, W) -> (B, C, H + 2p, W + 2p), the edge pixels repeated p times (``F.pad``'s
-    "replicate"), in x's dtype under autocast too, with a faster backward (``_ReplicatePad``).
-    p = 0 returns x."""
+    "replicate"), in x's dtype under autocast too; half-precision maps get a faster backward
+    (``_ReplicatePad``). p = 0 returns x."""
     if p == 0:
         return x
     if p < 0:
         raise ValueError(f"padding must be >= 0, got {p}")
-    if not torch.is_grad_enabled() or not x.requires_grad:
-        return _pad_replicate(x, p)
-    return _ReplicatePad.apply(x, p)
+    if x.dtype in (torch.bfloat16, torch.float16) and torch.is_grad_enabled() and x.requires_grad:
+        return _ReplicatePad.apply(x, p)
+    return _pad_replicate(x, p)
 
 
 def _pool_axis(size: int) -> tuple[int, int]:
