@@ -43,10 +43,11 @@ def test_a_policy_acts_at_the_runs_precision_or_the_one_asked_for(run_dir):
     bf16 = etn.load_policy(run_dir, device="cpu", precision="bf16")
     assert bf16.agent.precision == "bf16"
     a, b = fp32.plan(_obs()), bf16.plan(_obs())
-    assert b["pick_logits"].dtype == a["pick_logits"].dtype
-    # the same maps to bfloat16 rounding (the heads run in float32)
-    scale = float(a["place_logits"].abs().max())
-    assert float((a["place_logits"] - b["place_logits"]).abs().max()) < 0.05 * scale
+    assert b["pick_logits"].dtype == a["pick_logits"].dtype == b["place_logits"].dtype
+    # the same pick map to bfloat16 rounding (the heads run in float32); the place maps depend on
+    # the pick's argmax, which on this nearly flat one-step map may differ between the two
+    scale = float(a["pick_logits"].abs().max())
+    assert float((a["pick_logits"] - b["pick_logits"]).abs().max()) < 0.05 * scale
     with pytest.raises(ValueError, match="precision must be one of fp32, bf16"):
         etn.load_policy(run_dir, device="cpu", precision="int8")
 
