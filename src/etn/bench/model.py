@@ -30,7 +30,10 @@ unevenly; ``threads=1`` makes ``step_cpu_s`` close to the pure compute time.
   included. Where the high-water mark cannot be reset, no memory is reported. On
   CUDA: ``torch.cuda.max_memory_allocated`` above the allocation before the call;
 * ``vs_transporter``: ``step_s`` divided by the Transporter's (suction agents) or
-  the Transporter gripper's (gripper agents) at the same size and batch.
+  the Transporter gripper's (gripper agents) at the same size, batch and precision;
+* ``precision`` (``etn.precision``): each agent is built once per precision asked for, with the
+  same initial weights, and the copies are timed interleaved with the rest of its group, through
+  ``Agent.autocast()`` as training and the policy run them.
 
 Full runs are long on a CPU (the default-size rotated-input gripper pick runs 18
 copies of a 358 x 358 image through a 7.5 M-parameter ResNet); use subsets
