@@ -179,16 +179,14 @@ def test_filter_is_reused_outside_autograd_until_the_weights_change():
 
 @pytest.mark.parametrize("shape,p", [((2, 3, 7, 5), 1), ((1, 4, 6, 9), 2), ((1, 2, 1, 4), 1), ((1, 2, 3, 1), 2)])
 def test_replicate_pad_and_its_half_precision_gradient_are_torchs(shape, p):
-    from etn.nn.equivariant import replicate_pad
-
-    from etn.nn.equivariant import _ReplicatePad
+    from etn.nn.equivariant import _ReplicatePad, replicate_pad
 
     torch.manual_seed(0)
     x = torch.randn(*shape, dtype=torch.float64, requires_grad=True)
     g = torch.randn(shape[0], shape[1], shape[2] + 2 * p, shape[3] + 2 * p, dtype=torch.float64)
-    assert torch.equal(replicate_pad(x, p), torch.nn.functional.pad(x, (p, p, p, p), mode="replicate"))
-    ours = _ReplicatePad.apply(x, p)  # the backward that bfloat16 maps get, checked in float64
     ref = torch.nn.functional.pad(x, (p, p, p, p), mode="replicate")
+    assert torch.equal(replicate_pad(x, p), ref)
+    ours = _ReplicatePad.apply(x, p)  # the backward that bfloat16 maps get, checked in float64
     assert torch.equal(ours, ref)
     (a,) = torch.autograd.grad(ours, x, g)
     (b,) = torch.autograd.grad(ref, x, g)

@@ -228,5 +228,5 @@ def build_agent(config) -> tuple[BaseAgent, ActionCoder]:
     """
     s = spec(config.agent)
     agent, coder = BUILDERS[s.kind](s, config)
-    agent.precision = getattr(config, "precision", "fp32")
+    agent.precision = config.precision
     return agent, coder
