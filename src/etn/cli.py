@@ -157,7 +157,9 @@ def train(
     precision: str = typer.Option(TrainConfig.precision, help="the networks' arithmetic: fp32 (exact symmetry) or "
                                   "bf16 (autocast; ~2x faster where the CPU or GPU has bfloat16, README \"Speed\")"),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
-    threads: Optional[int] = typer.Option(None, min=1, help="torch intra-op threads (default: torch's, one per core)"),
+    threads: Optional[int] = typer.Option(None, min=1, help="torch intra-op threads, fixed (default: one per core "
+                                          "while the machine is otherwise idle, fewer while other processes are "
+                                          "busy; README \"Threads\")"),
     ddp: int = typer.Option(0, min=0, help="data-parallel training in N processes on this machine (torchrun; gloo "
                                            "on CPU, NCCL on CUDA, one GPU each); --batch-size is split among them"),
 ) -> None:
@@ -171,10 +173,7 @@ def train(
         return
     from etn.train import train as run_training
 
-    if threads is not None:
-        import torch
-
-        torch.set_num_threads(threads)
+    _threads(threads)
     try:
         config = TrainConfig(
             task=task, data=str(data), out=str(out), agent=agent, size=size, demos=demos, steps=steps,
@@ -205,6 +204,7 @@ def evaluate(
     from etn.evaluate import evaluate_agent, write_video
     from etn.policy import load_agent
 
+    _threads(None)
     try:
         which = [str(s) for s, _ in list_checkpoints(run)] if checkpoint == "all" else [checkpoint]
         if not which:
@@ -528,6 +528,7 @@ def quickstart(
     from etn.policy import load_agent
     from etn.train import train as run_training
 
+    _threads(None)
     try:
         data = root / f"{task}-train"
         generate(task, "train", max(demos, 10), data)
@@ -545,6 +546,20 @@ def quickstart(
           mean_reward=result["mean_reward"], solved=result["solved"])
 
 
+def _threads(threads: int | None) -> None:
+    """A fixed torch thread count, or (None) a governor that follows the cores other processes
+    leave free (``etn.threads``); the training and evaluation loops poll it."""
+    import torch
+
+    from etn import threads as governed
+
+    if threads is not None:
+        torch.set_num_threads(threads)
+        governed.set_governor(None)
+    else:
+        governed.set_governor(governed.ThreadGovernor())
+
+
 def main(argv: list[str] | None = None) -> None:
     """The console entry point: ``app`` with every expected failure as one ``error:`` line.
 
@@ -555,12 +570,15 @@ def main(argv: list[str] | None = None) -> None:
     import os
     import sys
 
-    # OpenMP threads that sleep when idle instead of spinning. Measured (lite equivariant
-    # training step, 2-core CPU, 2 threads): alone 2.0 s spinning, 2.1-2.2 s passive; two
-    # runs side by side 9.5-12.1 s each spinning (the threads of one run spin while the
-    # other's hold the cores), 3.2-3.4 s passive. Must be set before torch is imported; an
-    # explicit OMP_WAIT_POLICY in the environment wins.
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    # Idle OpenMP threads: spinning briefly (OpenMP's default) is the fastest on an idle CPU;
+    # where they would spin against another job's threads, the thread governor of train,
+    # evaluate and quickstart (etn.threads) steps down to the cores left free. Where it cannot
+    # read the machine's load (no /proc), idle threads sleep instead. Must be set before torch
+    # is imported; an explicit OMP_WAIT_POLICY in the environment wins.
+    from etn.threads import passive_waits_needed
+
+    if passive_waits_needed():
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     try:
         app(args=argv, standalone_mode=True)
     except (OSError, ValueError, RuntimeError) as err:

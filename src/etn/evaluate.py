@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from etn import threads
+
 
 def odd_seeds(episodes: int, start: int = 1) -> list[int]:
     """The first ``episodes`` odd seeds from ``start`` (test seeds from 1, validation seeds from 10001)."""
@@ -132,6 +134,7 @@ def _serial(agent, coder, task, seeds, device, bar, keep_frames) -> list[dict]:
     out = []
     try:
         for seed in seeds:
+            threads.adapt()  # etn.threads: the torch threads follow the cores other processes leave free
             out.append(_episode(policy, env, seed, keep_frames))
             bar.update(1)
             bar.set_postfix(mean=f"{np.mean([e['total'] for e in out]):.3f}")

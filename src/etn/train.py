@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from etn import distributed
+from etn import distributed, threads
 from etn.agents.registry import build_agent, inputs_of, unused_settings
 from etn.checkpoint import checkpoint_name, latest_valid_checkpoint, load_checkpoint, save_checkpoint
 from etn.config import TrainConfig, resolve_device
@@ -264,6 +264,7 @@ def _run(config, out, agent, coder, optimizer, dataset, rng, device, progress, r
     stopped = distributed.broadcast(_reached_stop(out, config) if start and ranks.main else None, ranks)
     first = config.steps + 1 if stopped else start + 1
     for step in range(first, config.steps + 1):
+        threads.adapt()  # the torch threads follow the cores other processes leave free (etn.threads)
         batch = dataset.batch(config.batch_size, rng, part=(ranks.rank, ranks.world), images=images)
         inputs, labels = agent.training_batch(batch, coder, device)
         with agent.autocast():  # the run's precision (etn.precision); backward runs outside it
