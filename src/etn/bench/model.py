@@ -20,10 +20,11 @@ unevenly; ``threads=1`` makes ``step_cpu_s`` close to the pure compute time.
   ``step_cpu_s`` is the process CPU time of that step (all threads);
 * ``act_s``: one ``Agent.act`` at batch 1 (no gradients, eval mode): pick argmax (and
   the angle argmax), then place at that pixel and its argmax;
-* memory, on CPU: for each timed call, the process's resident-set high-water mark
+* memory, on CPU, in one more call of each job after the timed ones (so that the timed calls
+  run on a warm heap, as in a training loop): the process's resident-set high-water mark
   (``VmHWM``, reset through ``/proc/self/clear_refs`` just before the call, after
   freed heap is returned to the OS with ``malloc_trim``) minus its resident set
-  just before the call; the maximum over calls is ``step_mb`` / ``act_mb``: the
+  just before the call, ``step_mb`` / ``act_mb``: the
   activations, gradients (freed between steps) and temporaries of one call.
   ``train_mb`` adds what stays resident for training, weights and Adam's two
   moments (12 bytes per parameter). The Python/torch runtime (~0.3 GB) is not
@@ -223,8 +224,9 @@ def _interleaved(jobs: dict, device, warmup: int, repeats: int, budget_s: float 
 
     Each job gets ``warmup`` calls first; then ``repeats`` rounds call every job once, in an
     order rotated by one each round, so that other load on the machine hits every job
-    alike. Returns name -> dict(wall=[...], cpu=[...], mem=[...], error=str | None);
-    ``mem`` is the peak extra memory of each timed call (MiB). With ``budget_s`` a job
+    alike. Then each job is called once more for its memory. Returns name -> dict(wall=[...],
+    cpu=[...], mem=[...], error=str | None); ``mem`` holds the peak extra memory (MiB) of that
+    last, untimed call (empty after an error). With ``budget_s`` a job
     whose warm-up says ``repeats`` calls would exceed it is timed fewer times (>= 1).
     """
     out = {n: {"wall": [], "cpu": [], "mem": [], "error": None, "want": repeats} for n in jobs}
@@ -244,14 +246,26 @@ def _interleaved(jobs: dict, device, warmup: int, repeats: int, budget_s: float 
             if res["error"] or len(res["wall"]) >= res["want"]:
                 continue
             try:
-                with _Memory(device) as mem:
-                    wall, cpu = _clock(jobs[name], device)
+                wall, cpu = _clock(jobs[name], device)
             except (RuntimeError, MemoryError) as err:
                 res["error"] = f"{type(err).__name__}: {err}"[:300]
                 continue
             res["wall"].append(wall)
             res["cpu"].append(cpu)
-            res["mem"].append(mem.peak)
+    # Memory in one more call each, untimed: the heap given back to the OS before it makes that
+    # call page-fault all its memory anew, which a training loop's reused heap does not (timed
+    # that way, a lite step took 1.0 s instead of 0.7 s).
+    for name in names:
+        res = out[name]
+        if res["error"]:
+            continue
+        try:
+            with _Memory(device) as mem:
+                jobs[name]()
+        except (RuntimeError, MemoryError) as err:
+            res["error"] = f"{type(err).__name__}: {err}"[:300]
+            continue
+        res["mem"].append(mem.peak)
     return out
 
 
