@@ -95,3 +95,28 @@ def test_bordered_refuses_a_negative_border_and_too_large_kernels():
         correlate_bordered(f, k, 1)
     with pytest.raises(ValueError, match="border must be >= 0"):
         correlate_bordered(f, k, -1)
+
+
+@pytest.mark.parametrize("bordered", [True, False])
+def test_half_turns_equal_the_plain_correlation_with_gradients(bordered):
+    """Kernels from lift (the second half the first turned by 180 degrees): half_turns gives
+    the plain correlation and the same gradients; kernels without that relation do not."""
+    from etn.nn.rotate import lift
+
+    g = torch.Generator().manual_seed(3)
+    f = torch.randn(2, 3, 18, 14, generator=g, dtype=torch.float64, requires_grad=True)
+    k0 = torch.randn(2, 3, 7, 7, generator=g, dtype=torch.float64, requires_grad=True)
+    k = lift(k0, 8)
+    run = (lambda kk, ht: correlate_bordered(f, kk, 3, half_turns=ht)) if bordered else (
+        lambda kk, ht: correlate(f, kk, half_turns=ht))
+    plain, halved = run(k, False), run(k, True)
+    torch.testing.assert_close(halved, plain, rtol=1e-10, atol=1e-10)
+    w = torch.randn(plain.shape, generator=g, dtype=torch.float64)
+    grads_plain = torch.autograd.grad((plain * w).sum(), (f, k0), retain_graph=True)
+    grads_halved = torch.autograd.grad((halved * w).sum(), (f, k0))
+    for a, b in zip(grads_halved, grads_plain):
+        torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-10)
+    unrelated = torch.randn(k.shape, generator=g, dtype=torch.float64)
+    assert (run(unrelated, True) - run(unrelated, False)).abs().max() > 1e-2  # the contract matters
+    with pytest.raises(ValueError, match="even number of kernels"):
+        run(k[:, :7], True)

@@ -63,3 +63,17 @@ def test_lift_values_and_lemma():
     torch.testing.assert_close(lhs, torch.roll(lx, -9, dims=1), rtol=1e-5, atol=1e-5)
     # negative control: the other direction fails
     assert (lhs - torch.roll(lx, 9, dims=1)).abs().max() > 1e-2
+
+
+@pytest.mark.parametrize("shape, n", [((2, 3, 17, 17), 36), ((1, 2, 12, 7), 36), ((1, 2, 9, 9), 6), ((1, 1, 8, 5), 5)])
+def test_lift_turns_exactly_by_grid_permutations(shape, n):
+    """Every lifted map equals rotate() at its angle, and for even n the second half is the
+    first flipped on both axes bit for bit (etn.nn.correlation's half_turns relies on it)."""
+    x = torch.randn(*shape, dtype=torch.float64)
+    lx = lift(x, n)
+    for i in range(n):
+        torch.testing.assert_close(lx[:, i], rotate(x, 2 * math.pi * i / n), rtol=1e-9, atol=1e-9)
+    if n % 2 == 0:
+        assert torch.equal(lx[:, n // 2 :], lx[:, : n // 2].flip(-2, -1))
+    if shape[-1] == shape[-2] and n % 4 == 0:
+        assert torch.equal(lx[:, n // 4 : n // 2], torch.rot90(lx[:, : n // 4], 1, dims=(-2, -1)))

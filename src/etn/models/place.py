@@ -31,7 +31,9 @@ class EquivariantPlace(nn.Module):
                                                      config.place_border "input": phi(pad(obs, r))
       Psi = lift(disk * psi(c), R)                   (B, R, k, S, S), rotations +2*pi*i/R
       logits = correlate(phi, Psi) / sqrt(k * S^2)   (B, R, H, W) -- valid correlation of a
-               (H+2r)-map with an S-kernel has exactly H rows, kernel centre over pixel u.
+               (H+2r)-map with an S-kernel has exactly H rows, kernel centre over pixel u;
+               for an even R, Psi's second half is its first turned by 180 degrees, and the
+               correlation transforms only the first (``half_turns``).
     The 1/sqrt(k*S^2) scale (k*S^2 = 12,675 summed products by default; as in scaled
     dot-product attention, and as ``TransporterPlace``) sets the softmax temperature. The
     initial logits are not uniform (std ~30, initial loss ~100-150 against ln(36*H*W) = 14.4),
@@ -52,6 +54,9 @@ class EquivariantPlace(nn.Module):
         c = self.config
         self.radius = c.crop_size // 2
         self.n_rotations = c.n_rotations
+        # lift's kernels r + R/2 are kernels r turned by 180 degrees (exactly), which the
+        # correlation turns into half the kernel FFTs (etn.nn.correlation)
+        self.half_turns = c.n_rotations % 2 == 0
         self.phi = EquivariantUNet(c.group_order, c.in_channels, c.place_channels, c.unet_widths, c.kernel_size,
                                    c.padding, c.unet_head_input)
         self.psi = EquivariantUNet(c.group_order, c.in_channels, c.place_channels, c.unet_widths, c.kernel_size,
@@ -91,8 +96,8 @@ class EquivariantPlace(nn.Module):
         if self.config.place_border == "features":
             # = correlate(self.scene_features(obs), kernels): the frame of zeros is known, so
             # the FFTs are 360x192 instead of 384x224 for a 320x160 scene (etn.nn.correlation).
-            return correlate_bordered(self.phi(obs), kernels, self.radius) * self.scale
-        return correlate(self.scene_features(obs), kernels) * self.scale
+            return correlate_bordered(self.phi(obs), kernels, self.radius, self.half_turns) * self.scale
+        return correlate(self.scene_features(obs), kernels, self.half_turns) * self.scale
 
     def forward(self, obs: torch.Tensor, pick_uv: torch.Tensor) -> torch.Tensor:
         return self.place_logits_from_crop(obs, self.crop(obs, pick_uv))

@@ -92,22 +92,29 @@ def lift(x: torch.Tensor, n: int) -> torch.Tensor:
     """The lifting operator R_n: all n rotations by 2*pi*i/n, i = 0..n-1.
 
     x: (B, C, H, W) -> (B, n, C, H, W) with out[:, i] = rotate(x, 2*pi*i/n).
-    One ``grid_sample`` call over the B*n copies (the sampling grids are shared).
+    Only the rotations that no exact grid permutation gives are interpolated (one
+    ``grid_sample`` over them, the sampling grids shared by the batch): for even n the second
+    half is the first turned by 180 degrees, ``out[:, i + n/2] == out[:, i].flip(-2, -1)``
+    bit for bit (any H, W; ``etn.nn.correlation`` relies on it), and for square maps with
+    4 | n the rest of each quarter is a ``rot90`` of the first quarter.
     """
     if x.dim() != 4:
         raise ValueError(f"expected (B, C, H, W), got {tuple(x.shape)}")
+    if n < 1:
+        raise ValueError(f"n must be >= 1, got {n}")
     b, c, h, w = x.shape
-    angles = torch.arange(n, dtype=torch.float64) * (2.0 * math.pi / n)
-    grid = _grid(angles, h, w, x.dtype, x.device)  # (n, H, W, 2)
+    turns = 4 if (h == w and n % 4 == 0) else 2 if n % 2 == 0 else 1  # exact turns of the grid
+    m = n // turns  # interpolated rotations: 2*pi*i/n, i < m
+    angles = torch.arange(m, dtype=torch.float64) * (2.0 * math.pi / n)
+    grid = _grid(angles, h, w, x.dtype, x.device)  # (m, H, W, 2)
     # Fold the batch into channels so that one grid per rotation serves every sample.
-    xs = x.reshape(1, b * c, h, w).expand(n, b * c, h, w)
-    out = F.grid_sample(xs, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
-    out = out.reshape(n, b, c, h, w)
-    if h == w and n % 4 == 0:
-        # exact quarter turns (see ``rotate``)
-        pieces = list(out.unbind(0))
-        for k in range(1, 4):
-            pieces[k * n // 4] = torch.rot90(x, k, dims=(-2, -1))
-        pieces[0] = x
-        out = torch.stack(pieces)
-    return out.transpose(0, 1)
+    xs = x.reshape(1, b * c, h, w).expand(m, b * c, h, w)
+    first = F.grid_sample(xs, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    first = torch.cat((x.reshape(1, b * c, h, w), first[1:]))  # angle 0 is x itself
+    if turns == 4:
+        out = torch.cat([first] + [torch.rot90(first, k, dims=(-2, -1)) for k in (1, 2, 3)])
+    elif turns == 2:
+        out = torch.cat((first, first.flip(-2, -1)))
+    else:
+        out = first
+    return out.reshape(n, b, c, h, w).transpose(0, 1)
