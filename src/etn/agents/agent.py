@@ -155,6 +155,7 @@ class Agent(BaseAgent):
         ``place_bin`` (B,), and ``pick_bin`` (B,) for grippers.
         """
         b, _, h, w = obs.shape
+        obs = cpu_layout(obs)
         pick_uv, place_uv = labels["pick_uv"], labels["place_uv"]
         pick_logits = self.pick(obs)
         if self.pick_has_angles:
@@ -191,11 +192,7 @@ class Agent(BaseAgent):
         if obs.shape[0] != 1:
             raise ValueError(f"act takes a batch of one observation, got {obs.shape[0]}")
         _, _, h, w = obs.shape
-        if obs.device.type == "cpu":
-            # Channels-last convolutions are faster on the CPU without autograd: a lite act
-            # 0.31 -> 0.28 s (2 threads, equivariant and Transporter alike; docs/SPEED.md). In
-            # training (backward) they are slower, so only here.
-            obs = obs.contiguous(memory_format=torch.channels_last)
+        obs = cpu_layout(obs)
         pick_logits = _finite(self.pick(obs)[0], "pick")
         pick_bin = None
         if self.pick_has_angles:
@@ -226,6 +223,21 @@ class Agent(BaseAgent):
         out = self.act(x)
         out["action"] = coder.decode(out["pick_uv"], out["pick_bin"], out["place_uv"], out["place_bin"])
         return out
+
+
+def cpu_layout(obs: torch.Tensor) -> torch.Tensor:
+    """The memory layout the networks run fastest in: channels-last on the CPU, as given elsewhere.
+
+    oneDNN's convolutions of few channels at full resolution are much faster channels-last
+    (a 72 -> 24 channel 3x3 conv at 320x160, forward + backward: 41.7 -> 29.3 ms; its 1x1 skip
+    33.7 -> 4.8 ms; 2 threads). Measured interleaved on whole lite steps (2 threads, spinning
+    OpenMP waits): equivariant 0.73 -> 0.63 s, Transporter 0.75 -> 0.63 s in fp32, 0.66 -> 0.54 s
+    and 0.70 -> 0.51 s in bf16; acts 0.19 -> 0.18 s and 0.23 -> 0.20 s (docs/SPEED.md).
+    Only the layout changes: the values agree to the convolutions' float rounding.
+    """
+    if obs.device.type == "cpu" and obs.dim() == 4:
+        return obs.contiguous(memory_format=torch.channels_last)
+    return obs
 
 
 def _finite(logits: torch.Tensor, name: str) -> torch.Tensor:
