@@ -132,14 +132,18 @@ def test_bad_paths_get_one_error_line_and_no_traceback(demos_dir, tmp_path, case
     assert not (tmp_path / "r").exists()
 
 
-def test_the_command_makes_idle_openmp_threads_sleep_unless_told_otherwise():
-    # Spinning OpenMP threads make two runs on one CPU each several times slower; the `etn`
-    # command asks for passive waiting before torch loads, and a user's own setting wins.
-    probe = ("import os, sys; from etn.cli import app, main; "
+def test_the_command_sets_openmp_waits_only_where_no_governor_can_step_aside():
+    # Spinning OpenMP threads are the fastest alone and the slowest beside another job: where
+    # /proc shows the machine's load, the thread governor (etn.threads) steps aside and OpenMP's
+    # default short spin stays; elsewhere idle threads sleep. A user's own setting always wins.
+    probe = ("import os, sys; import etn.threads; from etn.cli import app, main; {patch}"
              "app.command('probe')(lambda: print(os.environ.get('OMP_WAIT_POLICY'))); main(['probe'])")
     env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
-    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env)
+    out = subprocess.run([sys.executable, "-c", probe.format(patch="")], capture_output=True, text=True, env=env)
+    assert out.stdout.strip() == "None", out.stderr
+    no_proc = "etn.threads.passive_waits_needed = lambda: True; "
+    out = subprocess.run([sys.executable, "-c", probe.format(patch=no_proc)], capture_output=True, text=True, env=env)
     assert out.stdout.strip() == "PASSIVE", out.stderr
-    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+    out = subprocess.run([sys.executable, "-c", probe.format(patch=no_proc)], capture_output=True, text=True,
                          env={**env, "OMP_WAIT_POLICY": "ACTIVE"})
     assert out.stdout.strip() == "ACTIVE", out.stderr

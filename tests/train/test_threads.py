@@ -66,3 +66,12 @@ def test_module_adapt_without_governor_changes_nothing(keep_threads):
     threads.set_governor(None)
     threads.adapt()
     assert torch.get_num_threads() == 1
+
+
+def test_the_commands_govern_unless_threads_are_fixed(keep_threads):
+    from etn.cli import _threads
+
+    _threads(None)  # etn train / evaluate / quickstart without --threads
+    assert isinstance(threads.governor(), ThreadGovernor) and threads.governor().enabled
+    _threads(1)  # --threads 1: fixed, nobody changes it
+    assert threads.governor() is None and torch.get_num_threads() == 1

@@ -254,7 +254,7 @@ def _interleaved(jobs: dict, device, warmup: int, repeats: int, budget_s: float 
             res["cpu"].append(cpu)
     # Memory in one more call each, untimed: the heap given back to the OS before it makes that
     # call page-fault all its memory anew, which a training loop's reused heap does not (timed
-    # that way, a lite step took 1.0 s instead of 0.7 s).
+    # that way, a lite equivariant step took 1.02 s, and 0.88 s on a warm heap in the next run).
     for name in names:
         res = out[name]
         if res["error"]:
