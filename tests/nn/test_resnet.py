@@ -40,7 +40,7 @@ def test_residual_blocks_start_as_their_shortcut():
     same = ResidualBlock(8, 8)
     torch.testing.assert_close(same(x), torch.relu(x))
     down = ResidualBlock(8, 16, stride=2)
-    torch.testing.assert_close(down(x), torch.relu(down.shortcut(x)))
+    torch.testing.assert_close(down(x), torch.relu(down.shortcut(x[..., ::2, ::2])))  # the even pixels, projected
 
 
 def test_initial_logits_are_near_uniform_and_a_step_moves_them():
@@ -55,3 +55,25 @@ def test_initial_logits_are_near_uniform_and_a_step_moves_them():
     opt.step()
     after = torch.nn.functional.cross_entropy(net(x).flatten(1), torch.tensor([100]))
     assert after.item() < loss.item()
+
+
+def test_strided_block_shortcut_is_a_stride_two_projection_and_trains_channels_last_in_bf16():
+    """The strided shortcut projects the even pixels (a stride-2 1x1 conv), and a block with few
+    channels runs forward + backward channels-last under bfloat16 autocast (the strided 1x1 conv
+    itself corrupted the heap there)."""
+    import torch.nn.functional as F
+
+    from etn.nn.resnet import ResidualBlock
+
+    torch.manual_seed(0)
+    block = ResidualBlock(4, 8, stride=2)
+    x = torch.randn(1, 4, 17, 16)
+    sc = block.shortcut
+    torch.testing.assert_close(sc(x[..., ::2, ::2]), F.conv2d(x, sc.weight, sc.bias, stride=2))
+    assert block(x).shape == (1, 8, 9, 8)
+    x = torch.randn(1, 4, 40, 40).contiguous(memory_format=torch.channels_last).requires_grad_()
+    for _ in range(5):
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            y = block(x)
+        y.float().sum().backward()
+    assert torch.isfinite(x.grad).all() and torch.isfinite(block.shortcut.weight.grad).all()

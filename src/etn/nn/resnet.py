@@ -63,9 +63,13 @@ class ResidualBlock(nn.Module):
         super().__init__()
         self.conv1 = nn.Conv2d(c_in, c_out, 3, stride=stride, padding=1)
         self.conv2 = nn.Conv2d(c_out, c_out, 3, padding=1)
+        self.stride = stride
         self.shortcut: nn.Module
         if stride != 1 or c_in != c_out:
-            self.shortcut = nn.Conv2d(c_in, c_out, 1, stride=stride)
+            # A 1x1 projection of the even pixels, the same as a stride-2 1x1 conv: torch 2.13's
+            # channels-last bfloat16 backward of a strided 1x1 conv with <= 8 input channels
+            # corrupts the heap (tests/nn/test_resnet.py), the slice-then-conv does not.
+            self.shortcut = nn.Conv2d(c_in, c_out, 1)
         else:
             self.shortcut = nn.Identity()
         nn.init.kaiming_normal_(self.conv1.weight, nonlinearity="relu")
@@ -79,7 +83,8 @@ class ResidualBlock(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = self.conv2(F.relu(self.conv1(x)))
-        return F.relu(y + self.shortcut(x))
+        skip = x[..., :: self.stride, :: self.stride] if self.stride != 1 else x
+        return F.relu(y + self.shortcut(skip))
 
 
 class HourglassResNet(nn.Module):
