@@ -518,7 +518,7 @@ def quickstart(
     task: str = typer.Argument("block-insertion", help="task name"),
     root: Path = typer.Option(Path("quickstart"), help="folder for the demos and the run"),
     demos: int = typer.Option(1, min=1, help="demonstrations to train on"),
-    steps: int = typer.Option(50, min=1, help="SGD steps (about 1-3 s each for the lite model on 2 CPU cores)"),
+    steps: int = typer.Option(50, min=1, help="SGD steps (about 0.7-1 s each for the lite model on 2 CPU cores)"),
     episodes: int = typer.Option(20, min=1, help="test episodes to evaluate on"),
     agent: str = typer.Option("equivariant", help="agent"),
 ) -> None:
