@@ -556,8 +556,9 @@ def _threads(threads: int | None) -> None:
     if threads is not None:
         torch.set_num_threads(threads)
         governed.set_governor(None)
-    else:
-        governed.set_governor(governed.ThreadGovernor())
+    else:  # a second command in one process keeps the first one's ceiling, not the count it left
+        before = governed.governor()
+        governed.set_governor(governed.ThreadGovernor(max_threads=before.max_threads if before else None))
 
 
 def main(argv: list[str] | None = None) -> None:

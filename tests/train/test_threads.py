@@ -71,7 +71,11 @@ def test_module_adapt_without_governor_changes_nothing(keep_threads):
 def test_the_commands_govern_unless_threads_are_fixed(keep_threads):
     from etn.cli import _threads
 
+    torch.set_num_threads(2)
     _threads(None)  # etn train / evaluate / quickstart without --threads
     assert isinstance(threads.governor(), ThreadGovernor) and threads.governor().enabled
+    torch.set_num_threads(1)  # as a governor leaves it while another job runs
+    _threads(None)  # the next command in the same process
+    assert threads.governor().max_threads == 2
     _threads(1)  # --threads 1: fixed, nobody changes it
     assert threads.governor() is None and torch.get_num_threads() == 1
