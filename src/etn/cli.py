@@ -361,6 +361,7 @@ def bench_learn(
     """Train and evaluate agents side by side on the same data and budget (Table 1 layout)."""
     from etn.bench import learn
 
+    _threads(None)  # its training runs follow the cores other jobs leave free, as `etn train`'s
     failures = []
     try:
         grid = dict(tasks=tasks.split(","), demos=_ints(demos, "demos"), agents=agents.split(","), steps=steps,
@@ -450,6 +451,7 @@ def bench_converge(
     """Success vs SGD steps, agents side by side, mean over training seeds (the paper's convergence figure)."""
     from etn.bench import converge
 
+    _threads(None)  # its training runs follow the cores other jobs leave free, as `etn train`'s
     try:
         if up_to is not None and from_records is None and not stored:
             raise ValueError("--up-to only filters the points of --from or --stored")
@@ -573,7 +575,7 @@ def main(argv: list[str] | None = None) -> None:
 
     # Idle OpenMP threads: spinning briefly (OpenMP's default) is the fastest on an idle CPU;
     # where they would spin against another job's threads, the thread governor of train,
-    # evaluate and quickstart (etn.threads) steps down to the cores left free. Where it cannot
+    # evaluate, quickstart and bench learn / converge (etn.threads) steps down to the cores left free. Where it cannot
     # read the machine's load (no /proc), idle threads sleep instead. Must be set before torch
     # is imported; an explicit OMP_WAIT_POLICY in the environment wins.
     from etn.threads import passive_waits_needed

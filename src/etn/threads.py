@@ -1,12 +1,13 @@
 """How many torch threads a long job uses: every core while the machine is otherwise idle,
 fewer while other processes keep cores busy.
 
-Why (docs/SPEED.md, "Threads"): OpenMP threads that spin-wait for each other are the fastest
+Why (README, "Threads"; docs/SPEED.md): OpenMP threads that spin-wait for each other are the fastest
 on an idle CPU (a lite training step on two cores: 0.63-0.91 s spinning, 1.09-1.15 s when idle
 threads sleep, ``OMP_WAIT_POLICY=PASSIVE``), and the slowest when two jobs share the cores (two
 2-thread runs: 3.1-5.5 s a step each spinning, 1.5-1.7 s sleeping, 1.1-1.2 s with one thread
 each). So the ``etn`` command keeps OpenMP's default short spin and, unless ``--threads`` fixes
-the count, runs a ``ThreadGovernor``: the training and evaluation loops call ``adapt()`` once per
+the count, runs a ``ThreadGovernor`` (in train, evaluate, quickstart, bench learn and bench
+converge): the training and evaluation loops call ``adapt()`` once per
 step or episode, and the count follows the cores the *other* processes leave free.
 
 How the load of the others is read (Linux): the CPU time of the whole machine
