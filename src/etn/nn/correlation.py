@@ -31,6 +31,7 @@ rotations x 3 channels took 0.055 s instead of 0.15 s on one CPU thread.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -134,8 +135,11 @@ def _fft_correlate(features: torch.Tensor, kernels: torch.Tensor, border: int, l
     return torch.roll(d, shifts=(-sh, -sw), dims=(-2, -1))[..., :oh, :ow]
 
 
+@functools.lru_cache(maxsize=16)
 def _flip_phase(h: int, w: int, nh: int, nw: int, dtype: torch.dtype, device) -> torch.Tensor:
-    """exp(-2 pi i (u (h-1) / Nh + v (w-1) / Nw)) over the half spectrum, (Nh, Nw//2+1) complex."""
+    """exp(-2 pi i (u (h-1) / Nh + v (w-1) / Nw)) over the half spectrum, (Nh, Nw//2+1) complex.
+
+    Built once per geometry, dtype and device (a constant: callers only read it)."""
     u = torch.arange(nh, dtype=torch.float64, device=device)[:, None] * ((h - 1) / nh)
     v = torch.arange(nw // 2 + 1, dtype=torch.float64, device=device)[None, :] * ((w - 1) / nw)
     return torch.polar(torch.ones((), dtype=torch.float64, device=device), -2.0 * math.pi * (u + v)).to(dtype)
