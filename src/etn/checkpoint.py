@@ -160,6 +160,10 @@ def latest_valid_checkpoint(run_dir: str | Path) -> tuple[int, Path, list[tuple[
     return None
 
 
+#: param-group keys that choose an optimiser's implementation, not its state (kept at load)
+_OPTIMIZER_IMPLEMENTATION = ("fused", "foreach", "capturable", "differentiable")
+
+
 def load_checkpoint(
     path: str | Path,
     model: torch.nn.Module,
@@ -183,6 +187,10 @@ def load_checkpoint(
             if key.startswith("optim/"):
                 _, i, name = key.split("/", 2)
                 per_param.setdefault(int(i), {})[name] = value
+        # which kernel runs the update (fused, multi-tensor, ...) is the live optimiser's choice, not the
+        # saved run's: a checkpoint of a CPU run resumes on a GPU and back
+        for group, live in zip(groups, optimizer.param_groups):
+            group.update({k: live[k] for k in _OPTIMIZER_IMPLEMENTATION if k in live})
         optimizer.load_state_dict({"state": per_param, "param_groups": groups})
     if "rng/torch" in tensors:
         torch.set_rng_state(tensors["rng/torch"])

@@ -34,6 +34,15 @@ from etn.precision import check_precision
 from etn.run import append_metrics, config_path, eval_curve, score, tensorboard_writer, train_seconds, truncate_metrics
 
 
+def make_optimizer(params, lr: float, device) -> torch.optim.Adam:
+    """The optimiser ``etn train`` steps: Adam at learning rate ``lr``, with torch's fused kernel on
+    CPU and CUDA (one pass over all parameters: a default equivariant agent's step, 150 tensors of
+    12.8 M values, 39 -> 10 ms on 2 CPU threads; the same update up to float32 rounding), torch's
+    multi-tensor one elsewhere. ``etn bench model`` times the same optimiser."""
+    fused = torch.device(device).type in ("cpu", "cuda") or None
+    return torch.optim.Adam(params, lr=lr, fused=fused)
+
+
 def check_same_run(config: TrainConfig, out: str | Path) -> None:
     """``ValueError`` naming the fields unless run folder ``out`` is new or holds ``config``'s run.
 
@@ -163,7 +172,7 @@ def train(config: TrainConfig, progress: bool = True) -> dict:
     agent.to(device)
     if ranks.main:
         check_precision(config.precision, device)  # warns where bf16 is emulated (slow)
-    optimizer = torch.optim.Adam(agent.parameters(), lr=config.lr)
+    optimizer = make_optimizer(agent.parameters(), config.lr, device)
 
     if not ranks.main:  # rank 0 holds the lock and writes; the others follow its checkpoint
         result = _run(config, out, agent, coder, optimizer, dataset, rng, device, False, ranks)

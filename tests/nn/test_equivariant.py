@@ -186,7 +186,7 @@ def test_replicate_pad_and_its_half_precision_gradient_are_torchs(shape, p):
     g = torch.randn(shape[0], shape[1], shape[2] + 2 * p, shape[3] + 2 * p, dtype=torch.float64)
     ref = torch.nn.functional.pad(x, (p, p, p, p), mode="replicate")
     assert torch.equal(replicate_pad(x, p), ref)
-    ours = _ReplicatePad.apply(x, p)  # the backward that bfloat16 maps get, checked in float64
+    ours = _ReplicatePad.apply(x, p)  # its border fold, in float64 (half precision: the test below)
     assert torch.equal(ours, ref)
     (a,) = torch.autograd.grad(ours, x, g)
     (b,) = torch.autograd.grad(ref, x, g)
@@ -205,3 +205,58 @@ def test_replicate_pad_keeps_bfloat16_under_autocast():
     (a,) = torch.autograd.grad(y, x, g)
     (b,) = torch.autograd.grad(torch.nn.functional.pad(x.float(), (1, 1, 1, 1), mode="replicate"), x, g.float())
     assert a.dtype == torch.bfloat16 and torch.equal(a, b.bfloat16())  # summed in float32, rounded once
+
+
+CL = torch.channels_last
+
+
+@pytest.mark.parametrize("dtype", [torch.bfloat16, torch.float16])
+@pytest.mark.parametrize("shape,p", [((1, 24, 12, 10), 1), ((2, 3, 2, 7), 2), ((1, 5, 9, 2), 1), ((1, 4, 1, 6), 1)])
+def test_half_precision_pad_gradient_is_torchs_float32_sum_rounded_once(dtype, shape, p):
+    """The half-precision backward sums only the edges in float32; each gradient equals torch's
+    float32 backward rounded once, in both memory layouts (1-pixel axes take the plain path)."""
+    from etn.nn.equivariant import replicate_pad
+
+    torch.manual_seed(1)
+    b, c, h, w = shape
+    for layout in (torch.contiguous_format, CL):
+        x = torch.randn(*shape).to(dtype).contiguous(memory_format=layout).requires_grad_()
+        g = torch.randn(b, c, h + 2 * p, w + 2 * p).to(dtype).contiguous(memory_format=layout)
+        (ours,) = torch.autograd.grad(replicate_pad(x, p), x, g)
+        xf = x.detach().float().requires_grad_()
+        (want,) = torch.autograd.grad(torch.nn.functional.pad(xf, (p,) * 4, mode="replicate"), xf, g.float())
+        assert ours.dtype == dtype and torch.equal(ours, want.to(dtype)), (ours.float() - want).abs().max()
+
+
+def test_channels_last_filter_has_the_same_values_and_the_convolution_the_same_output():
+    torch.manual_seed(0)
+    conv = EquivariantConv(4, REGULAR, 3, REGULAR, 5, 3, padding="replicate")
+    plain, last = conv.filter(), conv.filter(channels_last=True)
+    assert torch.equal(plain, last) and last.is_contiguous(memory_format=CL) and not last.is_contiguous()
+    x = torch.randn(2, 12, 16, 10)
+    y_plain = conv(x)
+    y_last = conv(x.contiguous(memory_format=CL))  # takes the channels-last filter
+    torch.testing.assert_close(y_last, y_plain, rtol=1e-5, atol=1e-5)
+    (gw_last,) = torch.autograd.grad(y_last.square().sum(), conv.weight)
+    (gw_plain,) = torch.autograd.grad(y_plain.square().sum(), conv.weight)
+    torch.testing.assert_close(gw_last, gw_plain, rtol=1e-4, atol=1e-4)
+    with torch.no_grad():  # the kept filter is per layout
+        assert conv.filter(channels_last=True).is_contiguous(memory_format=CL)
+        assert conv.filter().is_contiguous()
+
+
+@pytest.mark.parametrize("coarse,fine", [((10, 6), (20, 12)), ((9, 9), (17, 17))])
+def test_channels_last_upsample_gradient_is_torchs(coarse, fine):
+    """A channels-last map's upsampling takes its gradient channels-last; values and gradients are
+    torch's own bilinear kernel's, also for a gradient that is a channel slice (a U-Net's skip cat)."""
+    torch.manual_seed(0)
+    for dtype in (torch.float64, torch.bfloat16):
+        x = torch.randn(2, 6, *coarse, dtype=dtype).contiguous(memory_format=CL).requires_grad_()
+        y = upsample(x, fine)
+        g = torch.randn(2, 14, *fine, dtype=dtype).contiguous(memory_format=CL)[:, 3:9]
+        (ours,) = torch.autograd.grad(y, x, g)
+        xp = x.detach().contiguous().requires_grad_()
+        ref = torch.nn.functional.interpolate(xp, size=fine, mode="bilinear", align_corners=fine[0] % 2 == 1)
+        (want,) = torch.autograd.grad(ref, xp, g.contiguous())
+        assert torch.equal(y, ref) and torch.equal(ours, want)
+        assert ours.is_contiguous(memory_format=CL)

@@ -143,3 +143,30 @@ def test_old_run_with_bin_counts_in_its_config_loads_with_the_networks_bins(run_
     save_checkpoint(path, agent, None, step, cfg)
     _, coder, config, _ = load_agent(run_copy, "last", "cpu")
     assert coder.n_rotations == 36 and not hasattr(config, "n_rotations")
+
+
+def test_training_adam_is_fused_on_cpu_and_a_resumed_run_keeps_the_live_kernel(tmp_path):
+    """``make_optimizer`` takes torch's fused Adam on CPU, the same update as the multi-tensor one up
+    to rounding; a checkpoint of a multi-tensor run resumes fused (and the moments carry over)."""
+    from etn.train import make_optimizer
+
+    torch.manual_seed(0)
+    net = torch.nn.Linear(6, 3)
+    twin = torch.nn.Linear(6, 3)
+    twin.load_state_dict(net.state_dict())
+    fused, plain = make_optimizer(net.parameters(), 1e-2, "cpu"), torch.optim.Adam(twin.parameters(), lr=1e-2)
+    assert fused.param_groups[0]["fused"] is True
+    x = torch.randn(8, 6)
+    for _ in range(5):
+        for model, opt in ((net, fused), (twin, plain)):
+            opt.zero_grad()
+            model(x).square().sum().backward()
+            opt.step()
+    for a, b in zip(net.parameters(), twin.parameters()):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    path = save_checkpoint(tmp_path / "step_5.safetensors", twin, plain, 5, {})
+    resumed = make_optimizer(net.parameters(), 1e-2, "cpu")
+    load_checkpoint(path, net, resumed)
+    assert resumed.param_groups[0]["fused"] is True and resumed.param_groups[0]["foreach"] is None
+    state = resumed.state[next(iter(net.parameters()))]
+    assert float(state["step"]) == 5 and torch.equal(state["exp_avg"], plain.state[next(iter(twin.parameters()))]["exp_avg"])

@@ -173,6 +173,7 @@ class _Agent:
 
         from etn.agents.agent import Agent
         from etn.agents.registry import AGENTS, build_networks
+        from etn.train import make_optimizer
 
         self.name, self.size, self.device = name, size, device
         self.channels = 8 if AGENTS[name].goal else 4  # goal agents take o_t || o_g
@@ -183,7 +184,7 @@ class _Agent:
         self.build_s = time.perf_counter() - t0
         self.params = [p for p in self.agent.parameters() if p.requires_grad]
         self.n_params = sum(p.numel() for p in self.params)
-        self.opt = torch.optim.Adam(self.params, lr=LR)
+        self.opt = make_optimizer(self.params, LR, device)
         self.losses: list[float] = []
 
     def train_step(self, obs, labels) -> None:

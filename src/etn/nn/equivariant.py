@@ -217,8 +217,13 @@ class EquivariantConv(nn.Module):
         self.bias = nn.Parameter(torch.zeros(out_fields)) if bias else None
         self._frozen = None  # (weight version key, filter), see filter()
 
-    def filter(self) -> torch.Tensor:
+    def filter(self, channels_last: bool = False) -> torch.Tensor:
         """The expanded conv2d filter, (out_channels, in_channels, k, k).
+
+        channels_last: the same values in ``torch.channels_last`` memory (strides of a contiguous
+        (out, k, k, in) array), the layout a channels-last convolution reads: built so by the one
+        copy that the expansion makes anyway, it saves the convolution's own reordering copy of
+        the filter (and its gradient's, in backward).
 
         Outside autograd (``torch.no_grad()``, e.g. ``Agent.act``) the filter is kept and
         reused until the weights change (an optimiser step, ``load_state_dict``, ``.to()``):
@@ -227,17 +232,21 @@ class EquivariantConv(nn.Module):
         """
         if torch.is_grad_enabled():
             self._frozen = None
-            return self._expand()
+            return self._expand(channels_last)
         w = self.weight
-        key = (w._version, w.data_ptr(), w.dtype, w.device)
+        key = (w._version, w.data_ptr(), w.dtype, w.device, channels_last)
         if self._frozen is None or self._frozen[0] != key:
-            self._frozen = (key, self._expand())
+            self._frozen = (key, self._expand(channels_last))
         return self._frozen[1]
 
-    def _expand(self) -> torch.Tensor:
-        # (F_out, F_in, b) x (b, o, i, k, k) -> (F_out, o, F_in, i, k, k)
+    def _expand(self, channels_last: bool = False) -> torch.Tensor:
+        # (F_out, F_in, b) x (b, o, i, k, k) -> (F_out, o, F_in, i, k, k), a permuted view of einsum's
+        # product; the reshape below is the one copy, into either layout.
         w = torch.einsum("fgb,boikl->fogikl", self.weight, self.basis.to(self.weight.dtype))
         k = self.kernel_size
+        if channels_last:
+            w = w.permute(0, 1, 4, 5, 2, 3).reshape(self.out_channels, k, k, self.in_channels)
+            return w.permute(0, 3, 1, 2)
         return w.reshape(self.out_channels, self.in_channels, k, k)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -249,15 +258,21 @@ class EquivariantConv(nn.Module):
         if self.bias is not None:
             bias = self.bias.repeat_interleave(self.out_size)
         p = self.kernel_size // 2
+        w = self.filter(channels_last=_is_channels_last(x))
         if self.padding == "replicate" and p:
-            return F.conv2d(replicate_pad(x, p), self.filter(), bias, stride=self.stride)
-        return F.conv2d(x, self.filter(), bias, stride=self.stride, padding=p)
+            return F.conv2d(replicate_pad(x, p), w, bias, stride=self.stride)
+        return F.conv2d(x, w, bias, stride=self.stride, padding=p)
 
     def extra_repr(self) -> str:
         return (
             f"C{self.n}: {self.in_fields}x{self.in_kind} -> {self.out_fields}x{self.out_kind}, "
             f"k={self.kernel_size}, stride={self.stride}, padding={self.padding}, basis={self.basis.shape[0]}"
         )
+
+
+def _is_channels_last(x: torch.Tensor) -> bool:
+    """x is a (B, C, H, W) map in channels-last memory (and C > 1, where both layouts coincide)."""
+    return x.dim() == 4 and x.shape[1] > 1 and not x.is_contiguous() and x.is_contiguous(memory_format=torch.channels_last)
 
 
 class ResidualBlock(nn.Module):
@@ -292,10 +307,11 @@ class _ReplicatePad(torch.autograd.Function):
     """``F.pad(x, (p,) * 4, mode="replicate")`` with a backward that sums the border into the edge.
 
     Used for bfloat16 and float16 maps only: torch's own backward (``replication_pad2d_backward``)
-    took 45 ms for a (1, 288, 320, 160) bfloat16 map where this one takes 9.8 ms (2 threads, the
-    forward included), and the default f_p forward + backward under bf16 autocast went from 2.10
-    to 1.91 s; for float32 torch's is the faster (that f_p: 3.15 s against 3.39 s; docs/SPEED.md).
-    The gradients are summed in float32 and rounded once, as torch's kernel does.
+    took 45 ms for a (1, 288, 320, 160) bfloat16 map, and the default f_p forward + backward under
+    bf16 autocast went from 2.10 to 1.91 s with this one; for float32 torch's is the faster (that
+    f_p: 3.15 s against 3.39 s; docs/SPEED.md). The gradients are summed in float32 and rounded
+    once, as torch's kernel does; only the edge pixels are cast (``_fold_border_half``: that map's
+    forward + backward, channels-last, 58 -> 5.4 ms against casting the whole gradient).
     """
 
     @staticmethod
@@ -305,19 +321,49 @@ class _ReplicatePad(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, g: torch.Tensor):
-        p, dtype = ctx.p, g.dtype
-        if dtype not in (torch.float32, torch.float64):
-            g = g.float()
-        gx = g[..., p:-p, p:-p].clone()  # (.., H, W): each input pixel's own copy
-        gx[..., 0, :] += g[..., :p, p:-p].sum(-2)  # the rows above repeat row 0, those below row H-1
-        gx[..., -1, :] += g[..., -p:, p:-p].sum(-2)
-        gx[..., :, 0] += g[..., p:-p, :p].sum(-1)  # the columns left and right, rows 0..H-1
-        gx[..., :, -1] += g[..., p:-p, -p:].sum(-1)
-        gx[..., 0, 0] += g[..., :p, :p].sum((-2, -1))  # the four corner blocks repeat the corners
-        gx[..., 0, -1] += g[..., :p, -p:].sum((-2, -1))
-        gx[..., -1, 0] += g[..., -p:, :p].sum((-2, -1))
-        gx[..., -1, -1] += g[..., -p:, -p:].sum((-2, -1))
-        return gx.to(dtype), None
+        p = ctx.p
+        if g.dtype in (torch.float32, torch.float64):
+            return _fold_border(g, p), None
+        if g.shape[-2] < 2 * p + 2 or g.shape[-1] < 2 * p + 2:  # a 1-pixel axis: its two edges coincide
+            return _fold_border(g.float(), p).to(g.dtype), None
+        return _fold_border_half(g, p), None
+
+
+def _fold_border(g: torch.Tensor, p: int) -> torch.Tensor:
+    """The adjoint of replicate padding: (.., H + 2p, W + 2p) -> (.., H, W), each border pixel's
+    gradient added to the edge pixel it repeats, in g's dtype."""
+    gx = g[..., p:-p, p:-p].clone()  # (.., H, W): each input pixel's own copy
+    gx[..., 0, :] += g[..., :p, p:-p].sum(-2)  # the rows above repeat row 0, those below row H-1
+    gx[..., -1, :] += g[..., -p:, p:-p].sum(-2)
+    gx[..., :, 0] += g[..., p:-p, :p].sum(-1)  # the columns left and right, rows 0..H-1
+    gx[..., :, -1] += g[..., p:-p, -p:].sum(-1)
+    gx[..., 0, 0] += g[..., :p, :p].sum((-2, -1))  # the four corner blocks repeat the corners
+    gx[..., 0, -1] += g[..., :p, -p:].sum((-2, -1))
+    gx[..., -1, 0] += g[..., -p:, :p].sum((-2, -1))
+    gx[..., -1, -1] += g[..., -p:, -p:].sum((-2, -1))
+    return gx
+
+
+def _fold_border_half(g: torch.Tensor, p: int) -> torch.Tensor:
+    """``_fold_border`` of a half-precision g with H, W >= 2: the interior is copied in g's dtype and
+    only the edge pixels are summed in float32 and rounded once (as torch's kernel does), so the
+    map is never cast as a whole (a (1, 288, 322, 162) bfloat16 gradient: 2 casts of 15 M values)."""
+    gx = g[..., p:-p, p:-p].clone()
+    above, below = g[..., :p, p:-p].float().sum(-2), g[..., -p:, p:-p].float().sum(-2)  # (.., W)
+    left, right = g[..., p:-p, :p].float().sum(-1), g[..., p:-p, -p:].float().sum(-1)  # (.., H)
+    ends = (slice(0, p), slice(-p, None))  # the border rows (cols) before and after the map
+    corners = {}  # own + (rows beside + cols beside) + the corner block, symmetric in rows and cols
+    for i, rows, edge_row in ((0, ends[0], above), (-1, ends[1], below)):
+        for j, cols, edge_col in ((0, ends[0], left), (-1, ends[1], right)):
+            block = g[..., rows, cols].float().sum((-2, -1))
+            corners[i, j] = gx[..., i, j].float() + (edge_row[..., j] + edge_col[..., i]) + block
+    gx[..., 0, 1:-1] = gx[..., 0, 1:-1].float() + above[..., 1:-1]
+    gx[..., -1, 1:-1] = gx[..., -1, 1:-1].float() + below[..., 1:-1]
+    gx[..., 1:-1, 0] = gx[..., 1:-1, 0].float() + left[..., 1:-1]
+    gx[..., 1:-1, -1] = gx[..., 1:-1, -1].float() + right[..., 1:-1]
+    for (i, j), c in corners.items():
+        gx[..., i, j] = c
+    return gx
 
 
 def _pad_replicate(x: torch.Tensor, p: int) -> torch.Tensor:
@@ -378,6 +424,8 @@ def upsample(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     ah = _upsample_axis_mode(x.shape[-2], size[0])
     aw = _upsample_axis_mode(x.shape[-1], size[1])
     if ah == aw:
+        if torch.is_grad_enabled() and x.requires_grad and _is_channels_last(x):
+            return _UpsampleChannelsLast.apply(x, tuple(size), ah)
         return F.interpolate(x, size=tuple(size), mode="bilinear", align_corners=ah)
     # mixed parity: bilinear is separable, do the axes one after the other
     b, c, h, w = x.shape
@@ -385,6 +433,30 @@ def upsample(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     x = x.reshape(b, c, h, size[1]).transpose(-1, -2).reshape(b, c * size[1], h)
     x = F.interpolate(x, size=size[0], mode="linear", align_corners=ah)
     return x.reshape(b, c, size[1], size[0]).transpose(-1, -2).contiguous()
+
+
+class _UpsampleChannelsLast(torch.autograd.Function):
+    """``F.interpolate(x, size, mode="bilinear")`` of a channels-last map, whose backward gets its
+    gradient in channels-last memory.
+
+    In a U-Net the upsampled map is concatenated with a skip, so its gradient arrives as a channel
+    slice of the concatenation's (contiguous in no layout); torch's backward makes it contiguous in
+    the standard layout and then runs its standard-layout kernel. For a (1, 192, 160, 80) bfloat16
+    map that backward takes 22.5 ms against 5.2 ms channels-last (2 threads). The values are
+    torch's own kernel's, in either layout.
+    """
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, size: tuple[int, int], align_corners: bool) -> torch.Tensor:
+        ctx.in_size, ctx.size, ctx.align_corners = tuple(x.shape), size, align_corners
+        return F.interpolate(x, size=size, mode="bilinear", align_corners=align_corners)
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, g: torch.Tensor):
+        g = g.contiguous(memory_format=torch.channels_last)
+        gx = torch.ops.aten.upsample_bilinear2d_backward(g, list(ctx.size), list(ctx.in_size), ctx.align_corners)
+        return gx, None, None
 
 
 def learnable_state_dict(module: nn.Module) -> dict[str, torch.Tensor]:
