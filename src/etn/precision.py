@@ -9,10 +9,12 @@
     keeps in float32 (the FFT correlation of the place step, the softmax and cross-entropy).
     The last layer of every network (``float32_head``: the U-Nets', the ResNets', f_theta's) runs
     in float32, so the pick and place logits, and their argmax, are not rounded to 8 bits.
-    The outputs differ from fp32 by about 1e-2 relative; the symmetry is kept (rounding to
-    bfloat16 is elementwise, so it commutes with the pixel permutation of a grid rotation, and the
-    products accumulate in float32: a rotated input gave the rotated output to 3e-7 relative,
-    ``tests/nn/test_precision.py``).
+    The outputs differ from fp32 by about 1e-2 relative. The symmetry is kept up to that rounding:
+    the expanded filters are exactly symmetric in bfloat16 too (rounding is elementwise, so it
+    commutes with the pixel permutation of a grid rotation), but a convolution sums a turned map
+    in another order, and a float32 sum near a rounding boundary can round to the neighbouring
+    bfloat16, so a rotated input gives the rotated output to ~1e-3 of its scale (3.5e-3 at most
+    in ``tests/nn/test_precision.py``; fp32: 3e-7), never more than bf16's own deviation from fp32.
 
 ``bf16`` pays where the hardware multiplies bfloat16 natively: a CUDA GPU of compute
 capability 8.0 or more, or a CPU with AVX512-BF16 or AMX (``native_bf16``). Elsewhere torch

@@ -240,9 +240,14 @@ def test_channels_last_filter_has_the_same_values_and_the_convolution_the_same_o
     (gw_last,) = torch.autograd.grad(y_last.square().sum(), conv.weight)
     (gw_plain,) = torch.autograd.grad(y_plain.square().sum(), conv.weight)
     torch.testing.assert_close(gw_last, gw_plain, rtol=1e-4, atol=1e-4)
-    with torch.no_grad():  # the kept filter is per layout
+    with torch.no_grad():  # the kept filter is per layout, and per autocast dtype (the expansion runs under it)
         assert conv.filter(channels_last=True).is_contiguous(memory_format=CL)
         assert conv.filter().is_contiguous()
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            assert conv.filter().dtype == torch.bfloat16
+            assert conv(x).shape == y_plain.shape
+        assert conv.filter().dtype == torch.float32
+        torch.testing.assert_close(conv(x), y_plain)  # acting in fp32 after bf16 is not handed the bf16 filter
 
 
 @pytest.mark.parametrize("coarse,fine", [((10, 6), (20, 12)), ((9, 9), (17, 17))])

@@ -11,6 +11,7 @@ from etn.config import TrainConfig
 from etn.models.config import ModelConfig
 from etn.models.pick import EquivariantPick
 from etn.models.place import EquivariantPlace
+from etn.nn.equivariant import field_size
 from etn.nn.unet import EquivariantUNet
 from etn.precision import PRECISIONS, autocast, check_precision, float32_head
 
@@ -41,22 +42,58 @@ def test_bf16_runs_the_convolutions_in_bfloat16_and_the_head_in_float32():
     assert torch.equal(float32_head(head, h.float()), head(h.float()))  # outside autocast: head(x)
 
 
-def test_a_bf16_unet_is_close_to_fp32_and_still_equivariant():
+def _symmetry_error(conv, f):
+    """max |rot90(filter) - rho_out(g) filter rho_in(g)^-1| for g = 90 degrees (C4): 0 when exact."""
+    so, si = field_size(conv.out_kind, 4), field_size(conv.in_kind, 4)
+    g = f.detach().float().reshape(conv.out_fields, so, conv.in_fields, si, *f.shape[-2:])
+    turned = torch.rot90(g, 1, dims=(-2, -1))
+    rolled = torch.roll(g, (-1 if so > 1 else 0, -1 if si > 1 else 0), dims=(1, 3))
+    return float((turned - rolled).abs().max())
+
+
+@pytest.mark.parametrize("grad", [False, True])
+def test_bf16_filters_are_exactly_symmetric(grad):
+    """The expanded filters under bf16 autocast (acting: kept; training: built every call) are as
+    exactly symmetric as the float32 ones: the symmetry of the network is broken only by the
+    rounding of its activations (next test)."""
     torch.manual_seed(0)
-    net = EquivariantUNet(n=4, in_channels=4, out_channels=1, widths=(2, 4, 4, 8, 8), padding="replicate").eval()
+    net = EquivariantUNet(n=4, in_channels=4, out_channels=1, widths=(2, 4, 4, 8, 8), padding="replicate")
+    convs = [net.lift, net.enc[1].conv1, net.dec[3].skip, net.head]
+    with torch.set_grad_enabled(grad), autocast("cpu", "bf16"):
+        for conv in convs:
+            f = conv.filter()
+            assert f.dtype == torch.bfloat16 and f.requires_grad == grad
+            assert _symmetry_error(conv, f) == 0.0
+    broken = net.enc[1].conv1.filter().detach().clone()
+    broken[0, 0, 0, 0] += 1.0  # negative control: one changed tap is seen
+    assert _symmetry_error(net.enc[1].conv1, broken) > 0.5
+
+
+@pytest.mark.parametrize("grad", [False, True])
+def test_a_bf16_unet_is_close_to_fp32_and_equivariant_up_to_its_rounding(grad):
+    """A rotated input rotates the output up to the rounding of the bfloat16 activations: the
+    convolutions' float32 sums run in another order on a turned map, and a sum that lands near a
+    rounding boundary can round to the neighbouring bfloat16 (one unit in the last place, 2^-8
+    relative). So the error is no larger than bf16's own deviation from fp32 (measured on this
+    net: 3.5e-3 of the scale at most; float32: 3e-7), and far below a wrong turn's."""
+    torch.manual_seed(0)
+    net = EquivariantUNet(n=4, in_channels=4, out_channels=1, widths=(2, 4, 4, 8, 8), padding="replicate")
+    net.train(grad)
     x = torch.rand(1, 4, 64, 32)
     with torch.no_grad():
         ref = net(x)
-        with autocast("cpu", "bf16"):
-            y = net(x)
-            y_rot = net(torch.rot90(x, 1, dims=(-2, -1)))
+    with torch.set_grad_enabled(grad), autocast("cpu", "bf16"):
+        y = net(x)
+        y_rot = net(torch.rot90(x, 1, dims=(-2, -1)))
     assert y.dtype == torch.float32
+    y, y_rot = y.detach(), y_rot.detach()
     scale = float(ref.abs().max())
-    assert float((y - ref).abs().max()) < 0.05 * scale  # bfloat16 keeps ~3 significant digits
-    # rotating the input still rotates the output: rounding to bfloat16 is elementwise and commutes
-    # with the pixel permutation, and the products accumulate in float32 (measured: 3e-7 of the scale)
+    deviation = float((y - ref).abs().max())
+    assert deviation < 0.05 * scale  # bfloat16 keeps ~3 significant digits
     err = float((y_rot - torch.rot90(y, 1, dims=(-2, -1))).abs().max())
-    assert err < 1e-3 * scale, (err, scale)
+    assert err <= deviation and err < 1e-2 * scale, (err, deviation, scale)
+    wrong = float((y_rot - torch.rot90(y, -1, dims=(-2, -1))).abs().max())
+    assert wrong > 10 * max(err, 1e-6 * scale)  # a wrong turn is far off
 
 
 def _tiny_agent():

@@ -62,6 +62,18 @@ def test_act_refuses_non_finite_logits_instead_of_returning_a_corner(run_copy):
         policy.act(_obs())
 
 
+def test_finite_logits_check_is_exact_for_nan_inf_and_sums_that_overflow():
+    from etn.agents.agent import finite_logits
+
+    big = torch.full((36, 8, 8), 3e38)  # every logit finite, their sum overflows to inf
+    assert finite_logits(big, "place") is big
+    for bad in (float("nan"), float("inf"), -float("inf")):
+        x = torch.zeros(36, 8, 8)
+        x[5, 3, 2] = bad
+        with pytest.raises(RuntimeError, match="place network produced 1 non-finite"):
+            finite_logits(x, "place")
+
+
 def test_resume_falls_back_to_the_newest_valid_checkpoint(run_copy, demos_dir, capsys):
     from etn.config import TrainConfig
     from etn.train import train

@@ -193,7 +193,7 @@ class Agent(BaseAgent):
             raise ValueError(f"act takes a batch of one observation, got {obs.shape[0]}")
         _, _, h, w = obs.shape
         obs = cpu_layout(obs)
-        pick_logits = _finite(self.pick(obs)[0], "pick")
+        pick_logits = finite_logits(self.pick(obs)[0], "pick")
         pick_bin = None
         if self.pick_has_angles:
             flat = int(pick_logits.reshape(-1).argmax())
@@ -205,8 +205,8 @@ class Agent(BaseAgent):
         pick_uv = divmod(cell, w)
         uv = torch.tensor([pick_uv], dtype=torch.long, device=obs.device)
         if self.angle is not None:
-            pick_bin = int(_finite(self.angle(obs, uv)[0], "pick-angle").argmax())
-        place_logits = _finite(self.place(obs, uv)[0], "place")
+            pick_bin = int(finite_logits(self.angle(obs, uv)[0], "pick-angle").argmax())
+        place_logits = finite_logits(self.place(obs, uv)[0], "place")
         flat = int(place_logits.reshape(-1).argmax())
         place_bin, cell = divmod(flat, h * w)
         return {
@@ -240,9 +240,14 @@ def cpu_layout(obs: torch.Tensor) -> torch.Tensor:
     return obs
 
 
-def _finite(logits: torch.Tensor, name: str) -> torch.Tensor:
-    """``logits`` unchanged, or a RuntimeError: an argmax over NaN would look like a decision."""
-    if not bool(torch.isfinite(logits).all()):
+def finite_logits(logits: torch.Tensor, name: str) -> torch.Tensor:
+    """``logits`` unchanged, or a RuntimeError: an argmax over NaN would look like a decision.
+
+    The sum is finite whenever every logit is (a NaN or an infinity anywhere makes it NaN or
+    infinite), so one reduction clears the common case (the place's 36 x 320 x 160 logits: 0.5
+    instead of 2.5 ms); only a non-finite sum, which finite logits could also give by overflow,
+    is checked element by element."""
+    if not bool(torch.isfinite(logits.sum())) and not bool(torch.isfinite(logits).all()):
         bad = int((~torch.isfinite(logits)).sum())
         raise RuntimeError(f"the {name} network produced {bad} non-finite (NaN or infinite) logits; "
                            "its parameters or the observation are corrupt, refusing to act")

@@ -21,7 +21,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from etn.agents.agent import BaseAgent, _finite
+from etn.agents.agent import BaseAgent, cpu_layout, finite_logits
 from etn.models.form2fit import AffordanceFCN, DescriptorFCN
 
 
@@ -35,6 +35,7 @@ class Form2FitAgent(BaseAgent):
     def loss(self, obs: torch.Tensor, labels: dict) -> tuple[torch.Tensor, dict]:
         """obs (B, 4, H, W); labels ``pick_uv``, ``place_uv`` (B, 2) and ``place_bin`` (B,)."""
         b, _, h, w = obs.shape
+        obs = cpu_layout(obs)
         pick_uv, place_uv = labels["pick_uv"], labels["place_uv"]
         pick_loss = F.cross_entropy(self.pick(obs).reshape(b, h * w), pick_uv[:, 0] * w + pick_uv[:, 1])
         place_loss = F.cross_entropy(self.place(obs).reshape(b, h * w), place_uv[:, 0] * w + place_uv[:, 1])
@@ -49,11 +50,12 @@ class Form2FitAgent(BaseAgent):
         if obs.shape[0] != 1:
             raise ValueError(f"plan takes a batch of one observation, got {obs.shape[0]}")
         _, _, h, w = obs.shape
-        pick_logits = _finite(self.pick(obs)[0], "pick affordance")
-        place_logits = _finite(self.place(obs)[0], "place affordance")
+        obs = cpu_layout(obs)
+        pick_logits = finite_logits(self.pick(obs)[0], "pick affordance")
+        place_logits = finite_logits(self.place(obs)[0], "place affordance")
         pick_uv = divmod(int(pick_logits.reshape(-1).argmax()), w)
         place_uv = divmod(int(place_logits.reshape(-1).argmax()), w)
-        match = _finite(self.descriptor.match_logits(obs, torch.tensor([pick_uv], device=obs.device),
+        match = finite_logits(self.descriptor.match_logits(obs, torch.tensor([pick_uv], device=obs.device),
                                                      torch.tensor([place_uv], device=obs.device))[0], "descriptor")
         place_bin = int(match.argmax())
         return {

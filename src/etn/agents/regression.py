@@ -26,7 +26,7 @@ import torch
 
 from etn import state as gt
 from etn.agents.actions import POSE_DIM, POSE_SCALE, ActionCoder
-from etn.agents.agent import BaseAgent, _finite
+from etn.agents.agent import BaseAgent, finite_logits
 from etn.models.regression import ConvMLP, MixtureMLP
 from etn.nn import mdn
 
@@ -71,7 +71,7 @@ class ConvMLPAgent(BaseAgent):
     def plan(self, x: torch.Tensor, coder) -> dict:
         if x.shape[0] != 1:
             raise ValueError(f"plan takes a batch of one observation, got {x.shape[0]}")
-        v = _finite(mdn.mode(self.net(x)), "Conv-MLP")[0]
+        v = finite_logits(mdn.mode(self.net(x)), "Conv-MLP")[0]
         return _decision(coder, v.cpu().numpy())
 
 
@@ -121,10 +121,10 @@ class StateMLPAgent(BaseAgent):
         if x.shape[0] != 1:
             raise ValueError(f"plan takes a batch of one state, got {x.shape[0]}")
         if not self.two_step:
-            v = _finite(mdn.mode(self.pick(x)), "GT-State MLP")
+            v = finite_logits(mdn.mode(self.pick(x)), "GT-State MLP")
         else:
-            pick = _finite(mdn.mode(self.pick(x)), "GT-State pick MLP")
-            place = _finite(mdn.mode(self.place(torch.cat((x, pick), dim=1))), "GT-State place MLP")
+            pick = finite_logits(mdn.mode(self.pick(x)), "GT-State pick MLP")
+            place = finite_logits(mdn.mode(self.place(torch.cat((x, pick), dim=1))), "GT-State place MLP")
             v = torch.cat((pick, place), dim=1)
         return _decision(coder, v[0].cpu().numpy())
 

@@ -234,14 +234,16 @@ class EquivariantConv(nn.Module):
             self._frozen = None
             return self._expand(channels_last)
         w = self.weight
-        key = (w._version, w.data_ptr(), w.dtype, w.device, channels_last)
+        autocast = torch.is_autocast_enabled(w.device.type) and torch.get_autocast_dtype(w.device.type)
+        key = (w._version, w.data_ptr(), w.dtype, w.device, channels_last, autocast)  # autocast: the filter's dtype
         if self._frozen is None or self._frozen[0] != key:
             self._frozen = (key, self._expand(channels_last))
         return self._frozen[1]
 
     def _expand(self, channels_last: bool = False) -> torch.Tensor:
         # (F_out, F_in, b) x (b, o, i, k, k) -> (F_out, o, F_in, i, k, k), a permuted view of einsum's
-        # product; the reshape below is the one copy, into either layout.
+        # product (under bf16 autocast a bfloat16 product, as exactly symmetric as the float32 one:
+        # tests/nn/test_precision.py); the reshape below is the one copy, into either layout.
         w = torch.einsum("fgb,boikl->fogikl", self.weight, self.basis.to(self.weight.dtype))
         k = self.kernel_size
         if channels_last:
