@@ -81,6 +81,7 @@ def test_real_agents_side_by_side_with_memory():
     for r in rows:
         assert "error" not in r, r
         assert r["repeats"] == 2 and r["act_s"] > 0
+        assert r["step_min_s"] <= r["step_s"] <= r["step_max_s"]
         assert r["params"] == sum(
             p.numel() for m in registry.build_networks(r["agent"], "lite").values() for p in m.parameters()
         )

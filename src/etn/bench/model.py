@@ -288,7 +288,8 @@ def run(
 
     Keys: agent, size, batch, precision, device, shape, threads, params, build_s; act_s, act_cpu_s,
     act_mb (first batch only; ``act`` runs at batch 1); step_s, step_cpu_s (process CPU
-    time of all threads, less sensitive than wall time to other load), repeats (timed
+    time of all threads, less sensitive than wall time to other load), step_min_s and
+    step_max_s (the fastest and slowest timed step: the spread on a drifting machine), repeats (timed
     calls: ``repeats``, fewer only under ``budget_s`` seconds per job), step_mb (peak
     extra memory of a training step), train_mb (step_mb plus the resident weights and
     Adam moments, 12 bytes per parameter; the memory figures are None where the
@@ -386,6 +387,7 @@ def _run(sizes, agents, precisions, dev, repeats, batches, warmup, budget_s, h, 
                 else:
                     row.update(
                         step_s=statistics.median(res["wall"]), step_cpu_s=statistics.median(res["cpu"]),
+                        step_min_s=min(res["wall"]), step_max_s=max(res["wall"]),
                         repeats=len(res["wall"]), step_mb=_max_or_none(res["mem"]),
                         # the untrained model's loss; later batches start from trained weights
                         first_loss=ag.losses[0] if i == 0 else None,
@@ -472,7 +474,7 @@ def main(
         else:
             console.print(
                 f"{r['agent']:<20} {r['size']:<8} b{r['batch']:<3} {r['precision']:<5} step {r['step_s']:.3f} s "
-                f"(cpu {r['step_cpu_s']:.2f} s, {r['repeats']} repeats)"
+                f"(cpu {r['step_cpu_s']:.2f} s, {r['repeats']} repeats, {r['step_min_s']:.3f}-{r['step_max_s']:.3f} s)"
             )
 
     rows = run(sizes, agents, device, repeats, batches, warmup, budget_s=budget_s, threads=threads, progress=progress,
