@@ -39,7 +39,7 @@ def make_optimizer(params, lr: float, device) -> torch.optim.Adam:
     CPU and CUDA (one pass over all parameters: a default equivariant agent's step, 150 tensors of
     12.8 M values, 39 -> 10 ms on 2 CPU threads; the same update up to float32 rounding), torch's
     multi-tensor one elsewhere. ``etn bench model`` times the same optimiser."""
-    fused = torch.device(device).type in ("cpu", "cuda") or None
+    fused = True if torch.device(device).type in ("cpu", "cuda") else None  # None: torch's default choice
     return torch.optim.Adam(params, lr=lr, fused=fused)
 
 

@@ -55,8 +55,9 @@ class Form2FitAgent(BaseAgent):
         place_logits = finite_logits(self.place(obs)[0], "place affordance")
         pick_uv = divmod(int(pick_logits.reshape(-1).argmax()), w)
         place_uv = divmod(int(place_logits.reshape(-1).argmax()), w)
-        match = finite_logits(self.descriptor.match_logits(obs, torch.tensor([pick_uv], device=obs.device),
-                                                     torch.tensor([place_uv], device=obs.device))[0], "descriptor")
+        pick_t = torch.tensor([pick_uv], device=obs.device)
+        place_t = torch.tensor([place_uv], device=obs.device)
+        match = finite_logits(self.descriptor.match_logits(obs, pick_t, place_t)[0], "descriptor")
         place_bin = int(match.argmax())
         return {
             "pick_uv": pick_uv, "pick_bin": None, "place_uv": place_uv, "place_bin": place_bin,
