@@ -62,8 +62,9 @@ def test_bin_direction_counter_clockwise():
         along, across = x * math.cos(a) + y * math.sin(a), -x * math.sin(a) + y * math.cos(a)
         bar = torch.exp(-((along / 6.0) ** 2 + (across / 2.0) ** 2) / 2)
         crop = torch.stack([bar * c for c in (1.0, -0.5, 0.7, 2.0)])[None].double()
-        f0 = lift(crop)[0, :18, 16, 16]  # first quotient field at the centre pixel
-        f30 = lift(rotate(crop, math.radians(30)))[0, :18, 16, 16]
+        # first quotient field at the centre pixel (channels component-major: (18, fields))
+        f0 = lift(crop)[0, :, 16, 16].view(18, -1)[:, 0]
+        f30 = lift(rotate(crop, math.radians(30)))[0, :, 16, 16].view(18, -1)[:, 0]
         good = (f30 - torch.roll(f0, 3)).abs().max()
         bad = (f30 - torch.roll(f0, -3)).abs().max()
         assert good < 0.25 * bad, (good, bad)

@@ -129,6 +129,17 @@ def test_crop_is_centred_on_pick_pixel():
         crop_around(obs, torch.tensor([[32, 0], [0, 0]]), 8)
 
 
+def test_crop_keeps_the_observation_layout():
+    """A channels-last scene gives a channels-last crop (psi then runs channels-last, as f_p and
+    phi do on the CPU), with the same values as the standard-layout crop."""
+    obs = torch.randn(2, 4, 32, 48)
+    uv = torch.tensor([[0, 47], [10, 20]])
+    plain, last = crop_around(obs, uv, 8), crop_around(obs.contiguous(memory_format=torch.channels_last), uv, 8)
+    assert plain.is_contiguous()
+    assert last.is_contiguous(memory_format=torch.channels_last) and not last.is_contiguous()
+    assert torch.equal(plain, last)
+
+
 def _steps_to_learn_one_sample(model, steps=30):
     """Adam steps (lr 1e-3) until the place argmax is one sample's label; None if never."""
     obs, pick = torch.randn(1, 4, 32, 32), torch.tensor([[10, 12]])

@@ -12,6 +12,7 @@ from etn.nn.equivariant import (
     TRIVIAL,
     EquivariantConv,
     ResidualBlock,
+    cat_fields,
     field_size,
     learnable_state_dict,
     max_pool,
@@ -24,12 +25,13 @@ def rot(x, k=1):
 
 
 def field_roll(y, kind, n, fields, steps):
-    """Apply rho(g^steps) channel-wise: roll every field of a regular/quotient tensor."""
+    """Apply rho(g^steps) channel-wise: roll every field of a regular/quotient tensor (channels
+    component-major: (size, fields))."""
     if kind == TRIVIAL:
         return y
     s = field_size(kind, n)
     b, _, h, w = y.shape
-    return torch.roll(y.reshape(b, fields, s, h, w), steps, dims=2).reshape(b, fields * s, h, w)
+    return torch.roll(y.reshape(b, s, fields, h, w), steps, dims=1).reshape(b, fields * s, h, w)
 
 
 CASES = [
@@ -141,7 +143,10 @@ def test_matches_e2cnn_filter_and_init():
     mine = EquivariantConv(6, REGULAR, 3, REGULAR, 2, 3)
     with torch.no_grad():
         mine.weight.copy_(ref.weights.view(2, 3, -1))
-    torch.testing.assert_close(mine.filter(), ref.expand_parameters()[0], rtol=1e-5, atol=1e-6)
+    # e2cnn orders channels field-major (field * 6 + component); ours are component-major
+    theirs = ref.expand_parameters()[0].reshape(2, 6, 3, 6, 3, 3).permute(1, 0, 3, 2, 4, 5).reshape(12, 18, 3, 3)
+    torch.testing.assert_close(mine.filter(), theirs, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(mine.filter(channels_last=True), theirs, rtol=1e-5, atol=1e-6)
     _, he = _block_basis(6, REGULAR, REGULAR, 3)
     torch.testing.assert_close(_generalized_he_init_variances(ref.basisexpansion).view(2, 3, -1), (he / math.sqrt(3)).expand(2, 3, -1))
 
@@ -232,7 +237,9 @@ def test_channels_last_filter_has_the_same_values_and_the_convolution_the_same_o
     torch.manual_seed(0)
     conv = EquivariantConv(4, REGULAR, 3, REGULAR, 5, 3, padding="replicate")
     plain, last = conv.filter(), conv.filter(channels_last=True)
-    assert torch.equal(plain, last) and last.is_contiguous(memory_format=CL) and not last.is_contiguous()
+    # two products of the same values, summed in another order
+    torch.testing.assert_close(last, plain, rtol=1e-6, atol=1e-7)
+    assert last.is_contiguous(memory_format=CL) and not last.is_contiguous()
     x = torch.randn(2, 12, 16, 10)
     y_plain = conv(x)
     y_last = conv(x.contiguous(memory_format=CL))  # takes the channels-last filter
@@ -265,3 +272,48 @@ def test_channels_last_upsample_gradient_is_torchs(coarse, fine):
         (want,) = torch.autograd.grad(ref, xp, g.contiguous())
         assert torch.equal(y, ref) and torch.equal(ours, want)
         assert ours.is_contiguous(memory_format=CL)
+
+
+@pytest.mark.parametrize("ki,ko,k", [(REGULAR, REGULAR, 3), (TRIVIAL, REGULAR, 5), (REGULAR, TRIVIAL, 3), (QUOTIENT, QUOTIENT, 1)])
+def test_channels_last_expansion_gradient_is_exact(ki, ko, k):
+    """The channels-last filter's hand-written backward (one product per output component) is
+    the expansion's adjoint: gradcheck in float64."""
+    from etn.nn.equivariant import _ExpandChannelsLast
+
+    conv = EquivariantConv(8, ki, 3, ko, 2, k).double()
+    rows = conv.basis_rows.double()
+    assert torch.autograd.gradcheck(lambda w: _ExpandChannelsLast.apply(w, rows, k), (conv.weight,))
+
+
+def test_bf16_channels_last_expansion_gradient_is_close_to_float32():
+    """Under bf16 autocast the gradient of the coefficients sums one product per output component
+    in bfloat16: it stays within bf16's rounding of the float32 gradient."""
+    torch.manual_seed(0)
+    conv = EquivariantConv(6, REGULAR, 16, REGULAR, 16, 3)
+    x = torch.randn(1, 96, 24, 20).contiguous(memory_format=CL)
+    (want,) = torch.autograd.grad(conv(x).square().sum(), conv.weight)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        y = conv(x)
+    (got,) = torch.autograd.grad(y.float().square().sum(), conv.weight)
+    assert got.dtype == torch.float32
+    err = float((got - want).norm() / want.norm())
+    assert err < 2e-2, err
+
+
+def test_cat_fields_joins_fields_in_component_major_order():
+    torch.manual_seed(0)
+    n = 4
+    a, b = torch.randn(2, 2 * n, 6, 5), torch.randn(2, 3 * n, 6, 5)
+    joined = cat_fields((a, b), n)
+    assert joined.shape == (2, 5 * n, 6, 5)
+    # component j of field f: channel j * F + f; a's 2 fields first, then b's 3
+    torch.testing.assert_close(joined.view(2, n, 5, 6, 5)[:, :, :2], a.view(2, n, 2, 6, 5), rtol=0, atol=0)
+    torch.testing.assert_close(joined.view(2, n, 5, 6, 5)[:, :, 2:], b.view(2, n, 3, 6, 5), rtol=0, atol=0)
+    # the join commutes with the group action: roll each part's fields = roll the joined fields
+    rolled = cat_fields((field_roll(a, REGULAR, n, 2, 1), field_roll(b, REGULAR, n, 3, 1)), n)
+    torch.testing.assert_close(rolled, field_roll(joined, REGULAR, n, 5, 1), rtol=0, atol=0)
+    last = cat_fields((a.contiguous(memory_format=CL), b.contiguous(memory_format=CL)), n)
+    assert last.is_contiguous(memory_format=CL) and torch.equal(last, joined)
+    assert torch.equal(cat_fields((a, b), 1), torch.cat((a, b), 1))
+    with pytest.raises(ValueError, match="fields \\* 3"):
+        cat_fields((a, torch.randn(2, 5, 6, 5)), 3)

@@ -45,9 +45,9 @@ def test_bf16_runs_the_convolutions_in_bfloat16_and_the_head_in_float32():
 def _symmetry_error(conv, f):
     """max |rot90(filter) - rho_out(g) filter rho_in(g)^-1| for g = 90 degrees (C4): 0 when exact."""
     so, si = field_size(conv.out_kind, 4), field_size(conv.in_kind, 4)
-    g = f.detach().float().reshape(conv.out_fields, so, conv.in_fields, si, *f.shape[-2:])
+    g = f.detach().float().reshape(so, conv.out_fields, si, conv.in_fields, *f.shape[-2:])  # component-major
     turned = torch.rot90(g, 1, dims=(-2, -1))
-    rolled = torch.roll(g, (-1 if so > 1 else 0, -1 if si > 1 else 0), dims=(1, 3))
+    rolled = torch.roll(g, (-1 if so > 1 else 0, -1 if si > 1 else 0), dims=(0, 2))
     return float((turned - rolled).abs().max())
 
 

@@ -65,7 +65,9 @@ def crop_around(obs: torch.Tensor, uv: torch.Tensor, radius: int) -> torch.Tenso
     """Odd crops centred on pixels, zero outside the observation.
 
     obs: (B, C, H, W); uv: (B, 2) integer (row u, column v), each inside the image;
-    returns (B, C, 2*radius+1, 2*radius+1) with out[b, :, radius, radius] = obs[b, :, u, v].
+    returns (B, C, 2*radius+1, 2*radius+1) with out[b, :, radius, radius] = obs[b, :, u, v],
+    in obs's memory layout (channels-last for a channels-last obs, as the CPU networks run:
+    ``etn.agents.agent.cpu_layout``), contiguous otherwise.
     """
     if obs.dim() != 4:
         raise ValueError(f"obs must be (B, C, H, W), got {tuple(obs.shape)}")
@@ -85,5 +87,7 @@ def crop_around(obs: torch.Tensor, uv: torch.Tensor, radius: int) -> torch.Tenso
     rows = (uv[:, 0:1] + offs)[:, :, None]  # (B, S, 1), padded coordinates: u - r + r + i
     cols = (uv[:, 1:2] + offs)[:, None, :]  # (B, 1, S)
     bidx = torch.arange(b, device=obs.device)[:, None, None]
-    crops = padded.permute(0, 2, 3, 1)[bidx, rows, cols]  # (B, S, S, C)
+    crops = padded.permute(0, 2, 3, 1)[bidx, rows, cols]  # (B, S, S, C), contiguous
+    if obs.is_contiguous(memory_format=torch.channels_last) and not obs.is_contiguous():
+        return crops.permute(0, 3, 1, 2)  # channels-last as it stands
     return crops.permute(0, 3, 1, 2).contiguous()

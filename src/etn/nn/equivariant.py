@@ -27,8 +27,12 @@ Field kinds (named once, here)
              e.g. bilateral-symmetric gripper angles); the same rotation rolls
              the n/2 channels of a field by +1.
 
-A tensor with F fields of kind k has F * field_size(k, n) channels, fields
-contiguous (channel = field * size + index within the field).
+A tensor with F fields of kind k has F * field_size(k, n) channels, component-major:
+channel = index within the field * F + field (all fields' component 0, then all fields'
+component 1, ...). So a rotation rolls the tensor's channels, seen as (size, F), along the
+size axis. This order lets the filter expansion write a channels-last filter directly, one
+matrix product per output component (``EquivariantConv.filter``); ``cat_fields`` joins
+tensors of one kind in it.
 
 Equivariance on the pixel grid is exact for rotations that map the grid to
 itself (multiples of 90 degrees that lie in C_n) and approximate otherwise.
@@ -64,6 +68,7 @@ __all__ = [
     "field_size",
     "EquivariantConv",
     "ResidualBlock",
+    "cat_fields",
     "max_pool",
     "replicate_pad",
     "upsample",
@@ -161,6 +166,56 @@ def _block_basis(n: int, in_kind: str, out_kind: str, kernel_size: int) -> tuple
     return basis, he
 
 
+@functools.lru_cache(maxsize=None)
+def _basis_rows(n: int, in_kind: str, out_kind: str, kernel_size: int) -> torch.Tensor:
+    """``_block_basis``'s basis as one matrix per output component: float32 (o, k * k * i, b),
+    rows[j, (ky * k + kx) * i + c, e] = basis[e, j, c, ky, kx] (the order of a channels-last
+    filter's (k, k, in) axes), shared by every layer of this block type."""
+    basis, _ = _block_basis(n, in_kind, out_kind, kernel_size)
+    b, o, i, k, _ = basis.shape
+    return basis.permute(1, 3, 4, 2, 0).reshape(o, k * k * i, b).contiguous()
+
+
+class _ExpandChannelsLast(torch.autograd.Function):
+    """The expanded filter of ``EquivariantConv``, written in channels-last memory by one batched
+    matrix product per output component and read back the same way in backward.
+
+    forward(weight (F_out, F_in, b), rows (o, k * k * i, b) from ``_basis_rows``, k) ->
+    filter (o * F_out, i * F_in, k, k), channels-last, component-major channels:
+    filter[j * F_out + f, c * F_in + g, ky, kx] = sum_e weight[f, g, e] * basis[e, j, c, ky, kx].
+
+    In memory the filter is (o, F_out, k * k * i, F_in), so the block of output component j is
+    rows[j] @ weight[f].T for every field f at once, one ``bmm`` (rows[j] broadcast over f). With
+    field-major channels the input fields would interleave with the components and every
+    product would need a permuting copy, in either conv layout: for the default agent's 113 M
+    bf16 filter values those copies took ~140 ms of a 2.3 s training step (docs/SPEED.md).
+    """
+
+    @staticmethod
+    def forward(ctx, weight: torch.Tensor, rows: torch.Tensor, k: int) -> torch.Tensor:
+        f_out, f_in, b = weight.shape
+        o, m, _ = rows.shape
+        out = torch.empty(o, f_out, m, f_in, dtype=weight.dtype, device=weight.device)
+        coeff = weight.transpose(1, 2)  # (F_out, b, F_in), a view
+        for j in range(o):
+            torch.bmm(rows[j].expand(f_out, m, b), coeff, out=out[j])
+        ctx.save_for_backward(rows.transpose(1, 2).contiguous())  # (o, b, m): bmm copies a transposed broadcast operand
+        return out.view(o * f_out, k, k, m // (k * k) * f_in).permute(0, 3, 1, 2)
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad: torch.Tensor):
+        (cols,) = ctx.saved_tensors  # (o, b, m), rows[j].T
+        o, b, m = cols.shape
+        f_out = grad.shape[0] // o
+        # (O, I, k, k) -> (o, F_out, k * k * i, F_in): a view of a channels-last gradient
+        g = grad.permute(0, 2, 3, 1).contiguous().view(o, f_out, m, -1)
+        acc = torch.bmm(cols[0].expand(f_out, b, m), g[0])  # (F_out, b, F_in)
+        for j in range(1, o):
+            acc.baddbmm_(cols[j].expand(f_out, b, m), g[j])
+        return acc.transpose(1, 2), None, None
+
+
 class EquivariantConv(nn.Module):
     """C_n-steerable convolution between fields of one kind each, on plain tensors.
 
@@ -210,20 +265,23 @@ class EquivariantConv(nn.Module):
         self.out_channels = out_fields * self.out_size
 
         basis, he = _block_basis(n, in_kind, out_kind, kernel_size)
-        # Shared across layers (same storage); the tensor is a constant, never written.
+        # Shared across layers (same storage); the tensors are constants, never written.
         self.register_buffer("basis", basis, persistent=False)
+        self.register_buffer("basis_rows", _basis_rows(n, in_kind, out_kind, kernel_size), persistent=False)
         std = (he / math.sqrt(in_fields)).expand(out_fields, in_fields, -1)
         self.weight = nn.Parameter(torch.randn(out_fields, in_fields, basis.shape[0]) * std)
         self.bias = nn.Parameter(torch.zeros(out_fields)) if bias else None
         self._frozen = None  # (weight version key, filter), see filter()
 
     def filter(self, channels_last: bool = False) -> torch.Tensor:
-        """The expanded conv2d filter, (out_channels, in_channels, k, k).
+        """The expanded conv2d filter, (out_channels, in_channels, k, k), channels component-major
+        on both sides (the module docstring): filter[j * F_out + f, c * F_in + g] is the kernel
+        from component c of input field g to component j of output field f.
 
         channels_last: the same values in ``torch.channels_last`` memory (strides of a contiguous
-        (out, k, k, in) array), the layout a channels-last convolution reads: built so by the one
-        copy that the expansion makes anyway, it saves the convolution's own reordering copy of
-        the filter (and its gradient's, in backward).
+        (out, k, k, in) array), the layout a channels-last convolution reads. It is written by one
+        matrix product per output component (``_ExpandChannelsLast``), with no permuting copy;
+        the standard layout takes one copy after the product.
 
         Outside autograd (``torch.no_grad()``, e.g. ``Agent.act``) the filter is kept and
         reused until the weights change (an optimiser step, ``load_state_dict``, ``.to()``):
@@ -241,15 +299,18 @@ class EquivariantConv(nn.Module):
         return self._frozen[1]
 
     def _expand(self, channels_last: bool = False) -> torch.Tensor:
-        # (F_out, F_in, b) x (b, o, i, k, k) -> (F_out, o, F_in, i, k, k), a permuted view of einsum's
-        # product (under bf16 autocast a bfloat16 product, as exactly symmetric as the float32 one:
-        # tests/nn/test_precision.py); the reshape below is the one copy, into either layout.
-        w = torch.einsum("fgb,boikl->fogikl", self.weight, self.basis.to(self.weight.dtype))
+        # Under autocast the product runs in the autocast dtype, as a conv2d would (bf16 filters
+        # are as exactly symmetric as float32 ones: tests/nn/test_precision.py).
+        w = self.weight
+        if torch.is_autocast_enabled(w.device.type):
+            w = w.to(torch.get_autocast_dtype(w.device.type))
         k = self.kernel_size
         if channels_last:
-            w = w.permute(0, 1, 4, 5, 2, 3).reshape(self.out_channels, k, k, self.in_channels)
-            return w.permute(0, 3, 1, 2)
-        return w.reshape(self.out_channels, self.in_channels, k, k)
+            return _ExpandChannelsLast.apply(w, self.basis_rows.to(w.dtype), k)
+        # (F_out, F_in, b) x (b, o, i, k, k) -> (o, F_out, i, F_in, k, k): a permuted view of the
+        # product; the reshape is its one copy.
+        full = torch.einsum("fgb,boikl->ofigkl", w, self.basis.to(w.dtype))
+        return full.reshape(self.out_channels, self.in_channels, k, k)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.shape[1] != self.in_channels:
@@ -258,7 +319,7 @@ class EquivariantConv(nn.Module):
             raise ValueError("strided equivariant convs need odd spatial sizes (exact symmetry)")
         bias = None
         if self.bias is not None:
-            bias = self.bias.repeat_interleave(self.out_size)
+            bias = self.bias.repeat(self.out_size)  # component-major: channel j * F + f is field f's
         p = self.kernel_size // 2
         w = self.filter(channels_last=_is_channels_last(x))
         if self.padding == "replicate" and p:
@@ -270,6 +331,23 @@ class EquivariantConv(nn.Module):
             f"C{self.n}: {self.in_fields}x{self.in_kind} -> {self.out_fields}x{self.out_kind}, "
             f"k={self.kernel_size}, stride={self.stride}, padding={self.padding}, basis={self.basis.shape[0]}"
         )
+
+
+def cat_fields(tensors: list[torch.Tensor] | tuple[torch.Tensor, ...], size: int) -> torch.Tensor:
+    """The fields of several tensors of one kind as one tensor: (B, F_t * size, H, W) each ->
+    (B, sum F_t * size, H, W), in the component-major channel order (the module docstring), the
+    first tensor's fields first. ``size`` = ``field_size(kind, n)``; for size 1 this is
+    ``torch.cat(tensors, 1)``. Channels-last inputs give a channels-last result."""
+    if size == 1:
+        return torch.cat(tuple(tensors), 1)
+    for t in tensors:
+        if t.dim() != 4 or t.shape[1] % size:
+            raise ValueError(f"expected (B, fields * {size}, H, W) tensors, got {tuple(t.shape)}")
+    if all(_is_channels_last(t) for t in tensors):  # (B, H, W, size, F_t), joined along F
+        parts = [t.permute(0, 2, 3, 1).unflatten(-1, (size, -1)) for t in tensors]
+        return torch.cat(parts, -1).flatten(-2).permute(0, 3, 1, 2)
+    parts = [t.reshape(t.shape[0], size, -1, *t.shape[-2:]) for t in tensors]
+    return torch.cat(parts, 2).flatten(1, 2)
 
 
 def _is_channels_last(x: torch.Tensor) -> bool:

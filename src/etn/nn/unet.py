@@ -43,7 +43,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from etn.nn.equivariant import REGULAR, TRIVIAL, EquivariantConv, ResidualBlock, max_pool, upsample
+from etn.nn.equivariant import REGULAR, TRIVIAL, EquivariantConv, ResidualBlock, cat_fields, max_pool, upsample
 from etn.precision import float32_head
 
 __all__ = ["HEAD_INPUTS", "EquivariantUNet", "check_unet_size"]
@@ -128,7 +128,7 @@ class EquivariantUNet(nn.Module):
         for i, block in enumerate(self.dec):
             s = skips.pop()
             last = i == len(self.dec) - 1
-            h = block(torch.cat((upsample(h, s.shape[-2:]), s), dim=1), relu=not last)
+            h = block(cat_fields((upsample(h, s.shape[-2:]), s), self.n), relu=not last)
         if self.head_input == "relu":
             h = F.relu(h)
         elif self.head_input == "leaky":
