@@ -178,7 +178,7 @@ def _basis_rows(n: int, in_kind: str, out_kind: str, kernel_size: int) -> torch.
 
 class _ExpandChannelsLast(torch.autograd.Function):
     """The expanded filter of ``EquivariantConv``, written in channels-last memory by one batched
-    matrix product per output component and read back the same way in backward.
+    matrix product per output component; the backward takes one product per output field.
 
     forward(weight (F_out, F_in, b), rows (o, k * k * i, b) from ``_basis_rows``, k) ->
     filter (o * F_out, i * F_in, k, k), channels-last, component-major channels:
@@ -199,20 +199,22 @@ class _ExpandChannelsLast(torch.autograd.Function):
         coeff = weight.transpose(1, 2)  # (F_out, b, F_in), a view
         for j in range(o):
             torch.bmm(rows[j].expand(f_out, m, b), coeff, out=out[j])
-        ctx.save_for_backward(rows.transpose(1, 2).contiguous())  # (o, b, m): bmm copies a transposed broadcast operand
+        ctx.save_for_backward(rows)
         return out.view(o * f_out, k, k, m // (k * k) * f_in).permute(0, 3, 1, 2)
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad: torch.Tensor):
-        (cols,) = ctx.saved_tensors  # (o, b, m), rows[j].T
-        o, b, m = cols.shape
+        (rows,) = ctx.saved_tensors
+        o, m, b = rows.shape
         f_out = grad.shape[0] // o
-        # (O, I, k, k) -> (o, F_out, k * k * i, F_in): a view of a channels-last gradient
-        g = grad.permute(0, 2, 3, 1).contiguous().view(o, f_out, m, -1)
-        acc = torch.bmm(cols[0].expand(f_out, b, m), g[0])  # (F_out, b, F_in)
-        for j in range(1, o):
-            acc.baddbmm_(cols[j].expand(f_out, b, m), g[j])
+        # grad[f] as one (o * k * k * i, F_in) matrix per output field: a copy that moves runs of
+        # k * k * i * F_in values (of a channels-last gradient), so that each field's coefficients
+        # take one product, summed in float32 and rounded once (6 products summed in bf16, one
+        # per component, were also 25% slower: 59 against 46 ms for the default agent's filters)
+        g = grad.permute(0, 2, 3, 1).reshape(o, f_out, m, -1).transpose(0, 1).reshape(f_out, o * m, -1)
+        lhs = rows.permute(2, 0, 1).reshape(b, o * m)  # (b, o * k * k * i), small
+        acc = torch.bmm(lhs.expand(f_out, b, o * m), g)  # (F_out, b, F_in)
         return acc.transpose(1, 2), None, None
 
 
