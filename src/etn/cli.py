@@ -298,6 +298,9 @@ def bench_model(
     json_out: Optional[Path] = typer.Option(None, "--json", help="also write the rows to this JSON file"),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
     precision: str = typer.Option("fp32", help="comma-separated precisions, timed side by side: fp32, bf16"),
+    profile: Optional[Path] = typer.Option(
+        None, help="also profile one step and one act per agent (time by op group and network) into this folder"
+    ),
 ) -> None:
     """Parameters, step time, act time and memory of every agent, side by side."""
     from etn.bench import model as bench
@@ -314,6 +317,7 @@ def bench_model(
             threads=threads,
             device=device,
             precisions=tuple(precision.split(",")),
+            profile_dir=profile,
         )
     except ValueError as err:
         _fail(str(err))

@@ -165,3 +165,55 @@ def test_precisions_are_timed_side_by_side_and_named_in_the_ratio(monkeypatch, t
     assert "ratio=lite/b1:" in last and ",lite/b1/bf16:" in last, last
     bad = runner.invoke(app, ["bench", "model", "--sizes", "lite", "--precision", "fp16"])
     assert bad.exit_code != 0 and "precision must be one of fp32, bf16, got 'fp16'" in bad.output
+
+
+def test_op_groups_partition_profiler_names():
+    from etn.bench.profile import op_group
+
+    assert op_group("aten::mkldnn_convolution") == "convolution forward"
+    assert op_group("autograd::engine::evaluate_function: ConvolutionBackward0") == "convolution backward"
+    assert op_group("aten::convolution_backward") == "convolution backward"
+    assert op_group("aten::bmm") == "filter expansion"
+    assert op_group("_ExpandChannelsLastBackward") == "filter expansion"
+    assert op_group("aten::_to_copy") == "copies and casts"
+    assert op_group("aten::upsample_bilinear2d_backward") == "upsampling"
+    assert op_group("aten::max_pool2d_with_indices") == "pooling"
+    assert op_group("aten::grid_sampler_2d") == "rotation lift (grid_sample)"
+    assert op_group("aten::_fft_r2c") == "FFT correlation"
+    assert op_group("aten::_log_softmax_backward_data") == "softmax and cross-entropy"
+    assert op_group("aten::_fused_adam_") == "optimizer"
+    assert op_group("etn:backward") == "python"
+    assert op_group("aten::relu") == "other"
+
+
+def test_profile_writes_groups_networks_and_phases(monkeypatch, tmp_path):
+    monkeypatch.setattr(registry, "build_networks", _tiny_models)
+    bench.run(sizes=("lite",), agents=("transporter", "equivariant-place"), device="cpu", repeats=1, warmup=0,
+              batches=(2,), shape=(32, 32), profile_dir=tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["equivariant-place-lite-fp32.md", "transporter-lite-fp32.md"]
+    eq = (tmp_path / "equivariant-place-lite-fp32.md").read_text()
+    tr = (tmp_path / "transporter-lite-fp32.md").read_text()
+    assert "## training step, batch 2" in eq and "## act, batch 1" in eq
+    for phase in ("| forward |", "| backward |", "| optimizer |", "| pick |"):
+        assert phase in eq and phase in tr
+    assert "| place.phi |" in eq and "| place.psi |" in eq  # the equivariant place's two U-Nets
+    assert "| place.key |" in tr and "| place.query |" in tr
+    assert "| convolution forward |" in eq and "| convolution backward |" in eq and "| FFT correlation |" in eq
+
+
+def test_profile_call_accounts_for_the_call():
+    from etn.bench.profile import profile_call
+
+    class Net(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.pick = torch.nn.Conv2d(4, 16, 3, padding=1)
+
+    agent = Net()
+    x = torch.randn(1, 4, 64, 64)
+    result = profile_call(lambda: agent.pick(x).sum().backward(), "cpu", agent)
+    groups = result["groups"]
+    assert groups["convolution forward"] > 0 and groups["convolution backward"] > 0
+    assert 0 < result["networks"]["pick"] <= result["wall_s"]
+    # self times partition the profiled work: their sum is no more than the call took (a little slack)
+    assert sum(groups.values()) <= 1.2 * result["wall_s"]

@@ -188,12 +188,16 @@ class _Agent:
         self.losses: list[float] = []
 
     def train_step(self, obs, labels) -> None:
+        from etn.bench.profile import phase
+
         self.agent.train()
         self.opt.zero_grad(set_to_none=True)  # gradients are allocated inside the measured step
-        with self.agent.autocast():  # as etn.train does
+        with phase("forward"), self.agent.autocast():  # as etn.train does
             loss, _ = self.agent.loss(obs, labels)
-        loss.backward()
-        self.opt.step()
+        with phase("backward"):
+            loss.backward()
+        with phase("optimizer"):
+            self.opt.step()
         self.losses.append(float(loss.detach()))
 
     def act(self, obs) -> dict:
@@ -283,6 +287,7 @@ def run(
     threads: int | None = None,
     progress=None,
     precisions: Sequence[str] = ("fp32",),
+    profile_dir: str | Path | None = None,
 ) -> list[dict]:
     """Measure every (size, agent, batch, precision), agents side by side; one dict per configuration.
 
@@ -303,7 +308,10 @@ def run(
     ``shape`` is (H, W) of the random observations (multiples of 16). ``threads`` sets
     ``torch.set_num_threads`` for the run (restored afterwards); on a machine shared with
     other jobs, 1 thread can be both faster and steadier than 2 (OpenMP spin-waits).
-    ``progress(row)`` is called as rows complete.
+    ``progress(row)`` is called as rows complete. With ``profile_dir``, each agent's step at the
+    first batch size and its act are profiled once more after the timed calls
+    (``etn.bench.profile``: seconds by op group and by network), one Markdown file per agent,
+    size and precision in that folder.
     """
     import torch
 
@@ -327,7 +335,8 @@ def run(
     if threads is not None:
         torch.set_num_threads(threads)
     try:
-        rows = _run(sizes, agents, precisions, dev, repeats, batches, warmup, budget_s, h, w, seed, progress)
+        rows = _run(sizes, agents, precisions, dev, repeats, batches, warmup, budget_s, h, w, seed, progress,
+                    profile_dir)
     finally:
         torch.set_num_threads(previous_threads)
     by_key = {(r["agent"], r["size"], r["batch"], r["precision"]): r for r in rows}
@@ -338,7 +347,27 @@ def run(
     return rows
 
 
-def _run(sizes, agents, precisions, dev, repeats, batches, warmup, budget_s, h, w, seed, progress) -> list[dict]:
+def _profile(built: dict, inputs: dict, labels: dict, dev, size: str, out: Path) -> None:
+    """One profiled step (at the first batch size) and one act of each agent: ``out/AGENT-SIZE-PRECISION.md``."""
+    import torch
+
+    from etn.bench.profile import format_profile, profile_call
+    from etn.io import atomic_write_text
+
+    out.mkdir(parents=True, exist_ok=True)
+    for (name, precision), ag in built.items():
+        x = inputs[(name, precision)]
+        step = profile_call(lambda: ag.train_step(x, labels), dev, ag.agent)
+        act = profile_call(lambda: ag.act(x[:1].clone()), dev, ag.agent)
+        where = f"{dev}, {torch.get_num_threads()} threads, {x.shape[-2]}x{x.shape[-1]}"
+        text = (f"# {name}, {size}, {precision} ({where})\n\n"
+                + format_profile(f"training step, batch {x.shape[0]}", step) + "\n"
+                + format_profile("act, batch 1", act))
+        atomic_write_text(out / f"{name}-{size}-{precision}.md", text)
+
+
+def _run(sizes, agents, precisions, dev, repeats, batches, warmup, budget_s, h, w, seed, progress,
+         profile_dir=None) -> list[dict]:
     import torch
 
     rows = []
@@ -373,6 +402,8 @@ def _run(sizes, agents, precisions, dev, repeats, batches, warmup, budget_s, h, 
                     {a: (lambda ag=built[a], x=inputs[a]: ag.train_step(x, labels)) for a in members},
                     dev, max(warmup, 1), repeats, budget_s,
                 ))
+            if i == 0 and profile_dir is not None:
+                _profile(built, inputs, labels, dev, size, Path(profile_dir))
             for a, ag in built.items():
                 row = {
                     "agent": a[0], "size": size, "batch": batch, "precision": a[1], "device": str(dev), "shape": [h, w],
@@ -459,6 +490,7 @@ def main(
     threads: int | None = None,
     console=None,
     precisions: Sequence[str] = ("fp32",),
+    profile_dir: str | Path | None = None,
 ) -> list[dict]:
     """Run the benchmark, print a live progress line per configuration and the table; return the rows."""
     from rich.console import Console
@@ -478,8 +510,10 @@ def main(
             )
 
     rows = run(sizes, agents, device, repeats, batches, warmup, budget_s=budget_s, threads=threads, progress=progress,
-               precisions=precisions)
+               precisions=precisions, profile_dir=profile_dir)
     console.print(table(rows))
+    if profile_dir is not None:
+        console.print(f"profiles of one step and one act per agent: {profile_dir}/")
     if json_out is not None:
         from etn.io import atomic_write_text
 
