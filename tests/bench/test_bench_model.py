@@ -183,7 +183,9 @@ def test_op_groups_partition_profiler_names():
     assert op_group("aten::_log_softmax_backward_data") == "softmax and cross-entropy"
     assert op_group("aten::_fused_adam_") == "optimizer"
     assert op_group("etn:backward") == "python"
-    assert op_group("aten::relu") == "other"
+    assert op_group("aten::threshold_backward") == "element-wise (activations, adds, sums)"
+    assert op_group("aten::empty_strided") == "allocation"
+    assert op_group("aten::argmax") == "other"
 
 
 def test_profile_writes_groups_networks_and_phases(monkeypatch, tmp_path):

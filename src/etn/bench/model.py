@@ -358,7 +358,9 @@ def _profile(built: dict, inputs: dict, labels: dict, dev, size: str, out: Path)
     for (name, precision), ag in built.items():
         x = inputs[(name, precision)]
         step = profile_call(lambda: ag.train_step(x, labels), dev, ag.agent)
-        act = profile_call(lambda: ag.act(x[:1].clone()), dev, ag.agent)
+        one = x[:1].clone()
+        ag.act(one)  # the policy's steady state: the step changed the weights, the act re-expands once
+        act = profile_call(lambda: ag.act(one), dev, ag.agent)
         where = f"{dev}, {torch.get_num_threads()} threads, {x.shape[-2]}x{x.shape[-1]}"
         text = (f"# {name}, {size}, {precision} ({where})\n\n"
                 + format_profile(f"training step, batch {x.shape[0]}", step) + "\n"

@@ -6,8 +6,9 @@
 * ``groups``: seconds per op group (``GROUPS``), from each op's *self* time (the time not spent in
   ops it called), so the groups partition the profiled time: convolutions forward and backward,
   the steerable filter expansion, copies and casts, padding, pooling, upsampling, the rotation
-  lift (``grid_sample``), the FFT correlation, softmax and cross-entropy, the optimiser, and
-  "python" (the self time of the ranges below: interpreter and framework work between ops);
+  lift (``grid_sample``), the FFT correlation, softmax and cross-entropy, the optimiser,
+  element-wise ops, allocation, "python" (the self time of the ranges below: interpreter and
+  framework work between ops) and "other";
 * ``networks``: inclusive forward seconds of each network of the agent (``pick``,
   ``pick_angle``, ``place.phi``, ``place.psi``, ``place.key``...), and of the ``forward``,
   ``backward`` and ``optimizer`` phases when ``fn`` marks them with ``phase(name)``;
@@ -40,6 +41,10 @@ GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("FFT correlation", ("fft",)),
     ("softmax and cross-entropy", ("softmax", "nll_loss", "cross_entropy")),
     ("optimizer", ("adam", "optimizer.step")),
+    ("element-wise (activations, adds, sums)",
+     ("relu", "threshold", "clamp", "aten::add", "aten::sum", "aten::mul", "aten::div", "fill_", "zero_",
+      "addbackward", "mulbackward", "sumbackward")),
+    ("allocation", ("empty", "resize_")),
 )
 
 _RANGE = "etn:"  # prefix of the ranges this module records
