@@ -104,6 +104,23 @@ def network_ranges(agent):
             open_ranges.pop().__exit__(None, None, None)
 
 
+@contextlib.contextmanager
+def _quiet_stderr():
+    """Silence file descriptor 2 (torch's profiler backend logs a line at every start and stop)."""
+    import os
+    import sys
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 def profile_call(fn, device, agent) -> dict:
     """Profile one call of ``fn`` (zero arguments) with the agent's networks marked (module docstring)."""
     import time
@@ -112,14 +129,21 @@ def profile_call(fn, device, agent) -> dict:
 
     cuda = torch.device(device).type == "cuda"
     activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if cuda else [])
-    with network_ranges(agent), profile(activities=activities) as prof:
-        if cuda:
-            torch.cuda.synchronize(device)
-        t0 = time.perf_counter()
-        fn()
-        if cuda:
-            torch.cuda.synchronize(device)
-        wall = time.perf_counter() - t0
+    prof = profile(activities=activities)
+    with network_ranges(agent):
+        with _quiet_stderr():
+            prof.start()
+        try:
+            if cuda:
+                torch.cuda.synchronize(device)
+            t0 = time.perf_counter()
+            fn()
+            if cuda:
+                torch.cuda.synchronize(device)
+            wall = time.perf_counter() - t0
+        finally:
+            with _quiet_stderr():
+                prof.stop()
     self_attr = "self_device_time_total" if cuda else "self_cpu_time_total"
     total_attr = "device_time_total" if cuda else "cpu_time_total"
     groups: dict[str, float] = {}
