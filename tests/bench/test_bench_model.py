@@ -219,3 +219,10 @@ def test_profile_call_accounts_for_the_call():
     assert 0 < result["networks"]["pick"] <= result["wall_s"]
     # self times partition the profiled work: their sum is no more than the call took (a little slack)
     assert sum(groups.values()) <= 1.2 * result["wall_s"]
+
+
+def test_profile_folder_that_cannot_be_made_fails_before_timing(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    with pytest.raises(ValueError, match="cannot write profiles to"):
+        bench.run(sizes=("lite",), agents=("transporter",), device="cpu", profile_dir=blocker / "profiles")

@@ -331,6 +331,11 @@ def run(
     for p in precisions:
         check_precision(p, dev)  # a ValueError naming the choices; a warning where bf16 is emulated
     h, w = (int(x) for x in shape)
+    if profile_dir is not None:  # fail now, not after minutes of timing
+        try:
+            Path(profile_dir).mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise ValueError(f"cannot write profiles to {profile_dir}: {err.strerror or err}") from None
     previous_threads = torch.get_num_threads()
     if threads is not None:
         torch.set_num_threads(threads)
