@@ -192,7 +192,10 @@ def test_profile_writes_groups_networks_and_phases(monkeypatch, tmp_path):
     monkeypatch.setattr(registry, "build_networks", _tiny_models)
     bench.run(sizes=("lite",), agents=("transporter", "equivariant-place"), device="cpu", repeats=1, warmup=0,
               batches=(2,), shape=(32, 32), profile_dir=tmp_path)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["equivariant-place-lite-fp32.md", "transporter-lite-fp32.md"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "equivariant-place-lite-fp32.md", "shares.png", "transporter-lite-fp32.md"
+    ]
+    assert (tmp_path / "shares.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     eq = (tmp_path / "equivariant-place-lite-fp32.md").read_text()
     tr = (tmp_path / "transporter-lite-fp32.md").read_text()
     assert "## training step, batch 2" in eq and "## act, batch 1" in eq

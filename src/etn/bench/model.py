@@ -311,7 +311,7 @@ def run(
     ``progress(row)`` is called as rows complete. With ``profile_dir``, each agent's step at the
     first batch size and its act are profiled once more after the timed calls
     (``etn.bench.profile``: seconds by op group and by network), one Markdown file per agent,
-    size and precision in that folder.
+    size and precision in that folder, and ``shares.png``, the op groups' shares of them all.
     """
     import torch
 
@@ -352,8 +352,9 @@ def run(
     return rows
 
 
-def _profile(built: dict, inputs: dict, labels: dict, dev, size: str, out: Path) -> None:
-    """One profiled step (at the first batch size) and one act of each agent: ``out/AGENT-SIZE-PRECISION.md``."""
+def _profile(built: dict, inputs: dict, labels: dict, dev, size: str, out: Path, results: dict) -> None:
+    """One profiled step (at the first batch size) and one act of each agent: ``out/AGENT-SIZE-PRECISION.md``;
+    the results are added to ``results`` ("AGENT SIZE PRECISION step|act" -> ``profile_call``'s dict)."""
     import torch
 
     from etn.bench.profile import format_profile, profile_call
@@ -371,6 +372,8 @@ def _profile(built: dict, inputs: dict, labels: dict, dev, size: str, out: Path)
                 + format_profile(f"training step, batch {x.shape[0]}", step) + "\n"
                 + format_profile("act, batch 1", act))
         atomic_write_text(out / f"{name}-{size}-{precision}.md", text)
+        results[f"{name} {size} {precision} step"] = step
+        results[f"{name} {size} {precision} act"] = act
 
 
 def _run(sizes, agents, precisions, dev, repeats, batches, warmup, budget_s, h, w, seed, progress,
@@ -378,6 +381,7 @@ def _run(sizes, agents, precisions, dev, repeats, batches, warmup, budget_s, h, 
     import torch
 
     rows = []
+    profiles: dict[str, dict] = {}  # label -> profile (with profile_dir), drawn together at the end
     for size in sizes:
         built = {}  # (agent, precision) -> _Agent; the same initial weights at every precision
         for a in agents:
@@ -410,7 +414,7 @@ def _run(sizes, agents, precisions, dev, repeats, batches, warmup, budget_s, h, 
                     dev, max(warmup, 1), repeats, budget_s,
                 ))
             if i == 0 and profile_dir is not None:
-                _profile(built, inputs, labels, dev, size, Path(profile_dir))
+                _profile(built, inputs, labels, dev, size, Path(profile_dir), profiles)
             for a, ag in built.items():
                 row = {
                     "agent": a[0], "size": size, "batch": batch, "precision": a[1], "device": str(dev), "shape": [h, w],
@@ -437,6 +441,10 @@ def _run(sizes, agents, precisions, dev, repeats, batches, warmup, budget_s, h, 
             del obs, goal, inputs, labels
         del built
         _trim_heap()
+    if profiles:
+        from etn.bench.profile import plot_shares
+
+        plot_shares(profiles, Path(profile_dir) / "shares.png")
     return rows
 
 

@@ -16,16 +16,18 @@
 
 On CPU the times are CPU time of the calling thread's ops (intra-op threads included in an op's
 span); on CUDA they are device times. ``format_profile`` renders a result as Markdown tables,
-which ``etn bench model --profile DIR`` writes per agent, size and precision.
+which ``etn bench model --profile DIR`` writes per agent, size and precision; ``plot_shares``
+draws the groups' shares of several profiles as stacked bars (``DIR/shares.png``).
 """
 
 from __future__ import annotations
 
 import contextlib
+from pathlib import Path
 
 import torch
 
-__all__ = ["GROUPS", "op_group", "phase", "network_ranges", "profile_call", "format_profile"]
+__all__ = ["GROUPS", "op_group", "phase", "network_ranges", "profile_call", "format_profile", "plot_shares"]
 
 #: (group, substrings of profiler op names), matched case-insensitively in this order: the first
 #: group with a substring in the op's name takes it (backward ops before their forwards).
@@ -182,3 +184,45 @@ def format_profile(title: str, result: dict) -> str:
     lines += ["", "| op (most self time) | s | calls |", "| --- | --- | --- |"]
     lines += [f"| `{o['op']}` | {o['self_s']:.4f} | {o['calls']} |" for o in result["ops"]]
     return "\n".join(lines) + "\n"
+
+
+#: the groups drawn on their own by ``plot_shares`` (the others are summed as "the rest")
+PLOTTED = ("convolution backward", "convolution forward", "copies and casts", "filter expansion",
+           "element-wise (activations, adds, sums)", "padding", "upsampling", "FFT correlation")
+
+
+def plot_shares(results: dict[str, dict], out) -> Path:
+    """Stacked horizontal bars of each profile's op-group shares (``PLOTTED``, then the rest).
+
+    results: label -> a ``profile_call`` result (e.g. "equivariant default bf16 step"), drawn top
+    to bottom in that order, each bar annotated with its profiled wall time. Returns ``out``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from etn.viz.plots import save_png
+
+    labels = list(results)
+    names = list(PLOTTED) + ["the rest"]
+    colours = plt.get_cmap("tab10").colors
+    fig, ax = plt.subplots(figsize=(11, 0.45 * len(labels) + 1.8))
+    left = [0.0] * len(labels)
+    for k, name in enumerate(names):
+        widths = []
+        for label in labels:
+            groups = results[label]["groups"]
+            total = sum(groups.values()) or 1.0
+            part = sum(v for g, v in groups.items() if g not in PLOTTED) if name == "the rest" else groups.get(name, 0.0)
+            widths.append(100.0 * part / total)
+        ax.barh(labels, widths, left=left, color=colours[k % len(colours)], label=name)
+        left = [a + b for a, b in zip(left, widths)]
+    for i, label in enumerate(labels):
+        ax.text(101, i, f"{results[label]['wall_s']:.2f} s", va="center", fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlim(0, 110)
+    ax.set_xlabel("share of the profiled call's self time (%)")
+    ax.legend(ncol=3, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.25 if len(labels) < 6 else -0.12))
+    fig.tight_layout()
+    return save_png(fig, out)
