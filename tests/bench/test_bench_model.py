@@ -193,8 +193,12 @@ def test_profile_writes_groups_networks_and_phases(monkeypatch, tmp_path):
     bench.run(sizes=("lite",), agents=("transporter", "equivariant-place"), device="cpu", repeats=1, warmup=0,
               batches=(2,), shape=(32, 32), profile_dir=tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == [
-        "equivariant-place-lite-fp32.md", "shares.png", "transporter-lite-fp32.md"
+        "equivariant-place-lite-fp32.md", "profiles.json", "shares.png", "transporter-lite-fp32.md"
     ]
+    saved = json.loads((tmp_path / "profiles.json").read_text())
+    assert sorted(saved) == ["equivariant-place lite fp32 act", "equivariant-place lite fp32 step",
+                             "transporter lite fp32 act", "transporter lite fp32 step"]
+    assert saved["transporter lite fp32 step"]["groups"]["convolution backward"] > 0
     assert (tmp_path / "shares.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     eq = (tmp_path / "equivariant-place-lite-fp32.md").read_text()
     tr = (tmp_path / "transporter-lite-fp32.md").read_text()

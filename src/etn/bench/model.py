@@ -311,7 +311,8 @@ def run(
     ``progress(row)`` is called as rows complete. With ``profile_dir``, each agent's step at the
     first batch size and its act are profiled once more after the timed calls
     (``etn.bench.profile``: seconds by op group and by network), one Markdown file per agent,
-    size and precision in that folder, and ``shares.png``, the op groups' shares of them all.
+    size and precision in that folder, ``profiles.json`` (label -> ``profile_call``'s result) and
+    ``shares.png``, the op groups' shares of them all.
     """
     import torch
 
@@ -443,7 +444,9 @@ def _run(sizes, agents, precisions, dev, repeats, batches, warmup, budget_s, h, 
         _trim_heap()
     if profiles:
         from etn.bench.profile import plot_shares
+        from etn.io import atomic_write_text
 
+        atomic_write_text(Path(profile_dir) / "profiles.json", json.dumps(profiles, indent=1))
         plot_shares(profiles, Path(profile_dir) / "shares.png")
     return rows
 

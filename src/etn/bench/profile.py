@@ -223,6 +223,6 @@ def plot_shares(results: dict[str, dict], out) -> Path:
     ax.invert_yaxis()
     ax.set_xlim(0, 110)
     ax.set_xlabel("share of the profiled call's self time (%)")
-    ax.legend(ncol=3, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.25 if len(labels) < 6 else -0.12))
+    ax.legend(ncol=3, fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
     fig.tight_layout()
     return save_png(fig, out)
