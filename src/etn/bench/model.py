@@ -361,8 +361,7 @@ def _profile(built: dict, inputs: dict, labels: dict, dev, size: str, out: Path,
     from etn.bench.profile import format_profile, profile_call
     from etn.io import atomic_write_text
 
-    out.mkdir(parents=True, exist_ok=True)
-    for (name, precision), ag in built.items():
+    for (name, precision), ag in built.items():  # ``run`` made ``out`` before any timing
         x = inputs[(name, precision)]
         step = profile_call(lambda: ag.train_step(x, labels), dev, ag.agent)
         one = x[:1].clone()

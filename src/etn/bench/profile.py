@@ -35,11 +35,11 @@ GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("convolution backward", ("convolution_backward", "convolutionbackward")),
     ("convolution forward", ("convolution", "conv2d")),
     ("filter expansion", ("expandchannelslast", "bmm", "einsum")),
-    ("copies and casts", ("copy", "_to_copy", "aten::to", "contiguous", "clone", "aten::cat", "catbackward")),
+    ("copies and casts", ("copy", "aten::to", "contiguous", "clone", "aten::cat", "catbackward")),
     ("padding", ("pad",)),
     ("pooling", ("pool",)),
     ("upsampling", ("upsample",)),
-    ("rotation lift (grid_sample)", ("grid_sample", "gridsample", "grid_sampler")),
+    ("rotation lift (grid_sample)", ("grid_sample", "gridsample")),
     ("FFT correlation", ("fft",)),
     ("softmax and cross-entropy", ("softmax", "nll_loss", "cross_entropy")),
     ("optimizer", ("adam", "optimizer.step")),
@@ -213,9 +213,11 @@ def plot_shares(results: dict[str, dict], out) -> Path:
         widths = []
         for label in labels:
             groups = results[label]["groups"]
-            total = sum(groups.values()) or 1.0
-            part = sum(v for g, v in groups.items() if g not in PLOTTED) if name == "the rest" else groups.get(name, 0.0)
-            widths.append(100.0 * part / total)
+            if name == "the rest":
+                part = sum(v for g, v in groups.items() if g not in PLOTTED)
+            else:
+                part = groups.get(name, 0.0)
+            widths.append(100.0 * part / (sum(groups.values()) or 1.0))
         ax.barh(labels, widths, left=left, color=colours[k % len(colours)], label=name)
         left = [a + b for a, b in zip(left, widths)]
     for i, label in enumerate(labels):
